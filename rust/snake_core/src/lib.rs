@@ -1,0 +1,27 @@
+//! # snake_core
+//!
+//! Simulator of an n-link snake robot with a passive, non-slipping wheel at the middle of every
+//! link, driven by the analytic "zeroing" controller of Obstacle Avoidance of Snake Robot by
+//! Switching Control Constraint, with the obstacle geometry and the environment logic of
+//! SnakeAvoid-v0. Pure Rust: no Python here; the binding crate only converts types.
+//!
+//! - [`params`]: robot, controller and integration parameters.
+//! - [`dynamics`]: the O(n) reduced dynamics (paper eq. 2, DESIGN.md section 2).
+//! - [`controller`]: the zeroing controller (paper eqs. 5-11).
+//! - [`trace`]: the serpenoid trace and its switches (paper eqs. 3, 4, 12).
+//! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics.
+//! - [`geometry`]: capsules, obstacles, walls, clearance.
+//! - [`env`], [`batch`]: the environment step and its rayon-parallel batch.
+//! - [`render`]: frames drawn with tiny-skia.
+
+pub mod controller;
+pub mod dynamics;
+pub mod error;
+pub mod params;
+pub mod sim;
+pub mod trace;
+
+pub use error::{SimError, SimResult};
+pub use params::{ControllerParams, Gait, IntegrationParams, RobotParams};
+pub use sim::{Diagnostics, Infeasible, PendingSwitch, Simulator};
+pub use trace::{Serpenoid, SwitchRule, Trace};

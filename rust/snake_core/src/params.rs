@@ -1,0 +1,157 @@
+//! Parameters of the robot, the controller and the integrator: plain structs whose every field
+//! states its unit and default, validated once at construction.
+
+use crate::error::{check_positive, check_range, SimError, SimResult};
+
+/// The snake robot (DESIGN.md section 1): `n` identical uniform links of length `2 l` and mass
+/// `m`, each with a passive wheel at its middle that cannot slip sideways.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotParams {
+    /// Number of links, 2..=256. Default 10 (the paper's robot).
+    pub n: usize,
+    /// Half-length of a link, m. Default 0.5 (links of 1.0 m, as in the paper).
+    pub l: f64,
+    /// Mass of a link, kg. Default 1.0.
+    pub m: f64,
+    /// Viscous friction along each wheel's rolling direction, N s/m. Default 0.1.
+    pub c_t: f64,
+    /// Viscous friction on each link's rotation, N m s/rad. Default 0.01.
+    pub c_r: f64,
+    /// Half-width of the body, m: every link is a capsule of this radius for contact. Default 0.1.
+    pub half_width: f64,
+}
+
+impl Default for RobotParams {
+    fn default() -> Self {
+        Self { n: 10, l: 0.5, m: 1.0, c_t: 0.1, c_r: 0.01, half_width: 0.1 }
+    }
+}
+
+impl RobotParams {
+    /// Moment of inertia of a uniform link about its middle, kg m^2: J = m (2l)^2 / 12.
+    pub fn inertia(&self) -> f64 {
+        self.m * (2.0 * self.l).powi(2) / 12.0
+    }
+
+    /// Total length of the body, m.
+    pub fn body_length(&self) -> f64 {
+        2.0 * self.l * self.n as f64
+    }
+
+    pub fn validate(&self) -> SimResult<()> {
+        if !(2..=256).contains(&self.n) {
+            return Err(SimError::InvalidParam {
+                name: "n",
+                value: self.n.to_string(),
+                allowed: "[2, 256]".into(),
+            });
+        }
+        check_positive("l", self.l, 100.0)?;
+        check_positive("m", self.m, 1e6)?;
+        check_range("c_t", self.c_t, 0.0, 1e6)?;
+        check_range("c_r", self.c_r, 0.0, 1e6)?;
+        check_range("half_width", self.half_width, 0.0, self.l)?;
+        Ok(())
+    }
+}
+
+/// The zeroing controller (paper eqs. 5-11, DESIGN.md section 3).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerParams {
+    /// Damping gain of the head-angle constraint F1, 1/s. Default 4.
+    pub alpha: f64,
+    /// Stiffness gain of the head-angle constraint F1, 1/s^2. Default 4.
+    pub beta: f64,
+    /// Damping gain of the distance constraint F2 (the paper's vartheta), 1/s. Default 2.
+    pub vartheta: f64,
+    /// Stiffness gain of the distance constraint F2 (the paper's xi), 1/s^2. Default 1.
+    pub xi: f64,
+    /// Reference speed along the trace, m/s: gamma(t) = V t. Default 0.5.
+    pub speed: f64,
+    /// Joint-torque limit, N m: each u_i is clipped to [-limit, limit]. None (default): no limit.
+    pub torque_limit: Option<f64>,
+    /// Smallest singular value of B, 1: below it the configuration counts as singular and the
+    /// step fails. Default 1e-3.
+    pub min_singular_value: f64,
+}
+
+impl Default for ControllerParams {
+    fn default() -> Self {
+        Self {
+            alpha: 4.0,
+            beta: 4.0,
+            vartheta: 2.0,
+            xi: 1.0,
+            speed: 0.5,
+            torque_limit: None,
+            min_singular_value: 1e-3,
+        }
+    }
+}
+
+impl ControllerParams {
+    pub fn validate(&self) -> SimResult<()> {
+        check_positive("alpha", self.alpha, 1e4)?;
+        check_positive("beta", self.beta, 1e4)?;
+        check_positive("vartheta", self.vartheta, 1e4)?;
+        check_positive("xi", self.xi, 1e4)?;
+        check_positive("speed", self.speed, 100.0)?;
+        if let Some(limit) = self.torque_limit {
+            check_positive("torque_limit", limit, 1e9)?;
+        }
+        check_range("min_singular_value", self.min_singular_value, 0.0, 1.0)?;
+        Ok(())
+    }
+}
+
+/// Fixed-step integration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntegrationParams {
+    /// RK4 step, s. Default 5e-3 (accurate to ~1e-9 on this problem, DESIGN.md section 3).
+    pub dt: f64,
+}
+
+impl Default for IntegrationParams {
+    fn default() -> Self {
+        Self { dt: 5e-3 }
+    }
+}
+
+impl IntegrationParams {
+    pub fn validate(&self) -> SimResult<()> {
+        check_range("dt", self.dt, 1e-6, 0.1)
+    }
+}
+
+/// A serpenoid gait (paper eq. 4): amplitude `w` (rad) and quarter-cycle length `L` (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Gait {
+    /// Amplitude w of theta_d = w sin(k eta + psi), rad. Allowed (0, 1.5].
+    pub w: f64,
+    /// Quarter-cycle arc length L, m: k = pi / (2 L). Allowed [0.1, 1000].
+    pub quarter_length: f64,
+}
+
+impl Gait {
+    pub const W_MAX: f64 = 1.5;
+    pub const L_MIN: f64 = 0.1;
+    pub const L_MAX: f64 = 1000.0;
+
+    pub fn new(w: f64, quarter_length: f64) -> SimResult<Self> {
+        check_positive("w", w, Self::W_MAX)?;
+        check_range("L", quarter_length, Self::L_MIN, Self::L_MAX)?;
+        Ok(Self { w, quarter_length })
+    }
+
+    /// Wavenumber k = pi / (2 L), rad/m (paper eq. 4).
+    pub fn k(&self) -> f64 {
+        std::f64::consts::FRAC_PI_2 / self.quarter_length
+    }
+}
+
+impl Default for Gait {
+    /// The paper's Fig. 6(b) gait: w = pi/4, 4L = 10 m.
+    fn default() -> Self {
+        Self { w: std::f64::consts::FRAC_PI_4, quarter_length: 2.5 }
+    }
+}

@@ -1,0 +1,516 @@
+//! The controlled snake: state, fixed-step RK4 with switches as state events, the steady-gait
+//! initial condition and every diagnostic.
+//!
+//! The integrated state is (x, y of wheel 1, eta_1, v, omega, three work integrals,
+//! theta_1..theta_n). RK4 at dt = 5 ms is accurate to ~1e-9 here; it was chosen over adaptive
+//! schemes because a fixed step makes runs bit-reproducible and cheap to batch. A switch fires
+//! when eta_1 reaches its switch point: the step is split there (the crossing located by two
+//! secant corrections), so no RK4 stage straddles a change of the desired trace.
+
+use crate::controller::{control, ControlOutput};
+use crate::dynamics::{accelerations, evaluate, generalized_force, kinetic_energy, Scratch, Terms};
+use crate::error::{check_range, SimError, SimResult};
+use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
+use crate::trace::{Serpenoid, SwitchRule, Trace};
+
+/// Indices into the state vector.
+pub const X: usize = 0;
+pub const Y: usize = 1;
+pub const ETA: usize = 2;
+pub const V: usize = 3;
+pub const OMEGA: usize = 4;
+/// Integral of the input power sum u_i phidot_i, J.
+pub const WORK_IN: usize = 5;
+/// Integral of sum |u_i phidot_i| (joint work regardless of sign), J.
+pub const WORK_ABS: usize = 6;
+/// Integral of the dissipated power sum c_t v_i^2 + c_r thetadot_i^2, J.
+pub const WORK_DISS: usize = 7;
+pub const THETA: usize = 8;
+
+/// Robot and controller with the derived constants: the right-hand side of the ODE.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Model {
+    pub robot: RobotParams,
+    pub ctrl: ControllerParams,
+    inertia: f64,
+}
+
+impl Model {
+    pub fn new(robot: RobotParams, ctrl: ControllerParams) -> SimResult<Self> {
+        robot.validate()?;
+        ctrl.validate()?;
+        Ok(Self { robot, ctrl, inertia: robot.inertia() })
+    }
+
+    pub fn inertia(&self) -> f64 {
+        self.inertia
+    }
+
+    pub fn state_len(&self) -> usize {
+        THETA + self.robot.n
+    }
+
+    /// dy/dt at (t, y) under the controller following `gait`; torques are left in `s.torque`.
+    pub fn derivative(
+        &self,
+        t: f64,
+        y: &[f64],
+        gait: &Serpenoid,
+        s: &mut Scratch,
+        dy: &mut [f64],
+    ) -> SimResult<(ControlOutput, Terms)> {
+        let n = self.robot.n;
+        let nu = [y[V], y[OMEGA]];
+        let theta = &y[THETA..THETA + n];
+        let terms = evaluate(&self.robot, self.inertia, theta, nu, s);
+        let out = control(&self.ctrl, self.robot.l, t, theta[0], y[ETA], nu, gait, &terms, s)?;
+        let nudot = accelerations(&terms, nu, generalized_force(s));
+        let (mut p_in, mut p_abs) = (0.0, 0.0);
+        for (i, u) in s.torque.iter().enumerate() {
+            let p = u * s.joint_rate(i);
+            p_in += p;
+            p_abs += p.abs();
+        }
+        let mut p_diss = 0.0;
+        for i in 0..n {
+            let (v_i, w_i) = (s.wheel_speed[i], s.link_rate[i]);
+            p_diss += self.robot.c_t * v_i * v_i + self.robot.c_r * w_i * w_i;
+            dy[THETA + i] = w_i;
+        }
+        dy[X] = nu[0] * s.sin_theta[0];
+        dy[Y] = nu[0] * s.cos_theta[0];
+        dy[ETA] = nu[0];
+        dy[V] = nudot[0];
+        dy[OMEGA] = nudot[1];
+        dy[WORK_IN] = p_in;
+        dy[WORK_ABS] = p_abs;
+        dy[WORK_DISS] = p_diss;
+        Ok((out, terms))
+    }
+}
+
+/// RK4 stage buffers, reused across steps.
+#[derive(Debug, Clone)]
+struct Rk4 {
+    k: [Vec<f64>; 4],
+    stage: Vec<f64>,
+}
+
+impl Rk4 {
+    fn new(len: usize) -> Self {
+        Self { k: std::array::from_fn(|_| vec![0.0; len]), stage: vec![0.0; len] }
+    }
+
+    /// One classical RK4 step of size h from (t, y) into `out`.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &mut self,
+        model: &Model,
+        gait: &Serpenoid,
+        s: &mut Scratch,
+        t: f64,
+        y: &[f64],
+        h: f64,
+        out: &mut [f64],
+    ) -> SimResult<()> {
+        let [k1, k2, k3, k4] = &mut self.k;
+        let stage = &mut self.stage;
+        model.derivative(t, y, gait, s, k1)?;
+        for i in 0..y.len() {
+            stage[i] = y[i] + 0.5 * h * k1[i];
+        }
+        model.derivative(t + 0.5 * h, stage, gait, s, k2)?;
+        for i in 0..y.len() {
+            stage[i] = y[i] + 0.5 * h * k2[i];
+        }
+        model.derivative(t + 0.5 * h, stage, gait, s, k3)?;
+        for i in 0..y.len() {
+            stage[i] = y[i] + h * k3[i];
+        }
+        model.derivative(t + h, stage, gait, s, k4)?;
+        for i in 0..y.len() {
+            out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        }
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(SimError::NonFinite { t: t + h, what: "state after an RK4 step" })
+        }
+    }
+}
+
+/// A switch waiting for eta_1 to reach its point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PendingSwitch {
+    /// Arc length at which it fires, m.
+    pub eta: f64,
+    pub gait: Gait,
+    pub rule: SwitchRule,
+}
+
+/// What to do when a continuous switch is infeasible at the requested point (|theta_sw| > w_b).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Infeasible {
+    /// Fail with [`SimError::InfeasibleSwitch`]; nothing changes.
+    Reject,
+    /// Move the switch forward to the first point where it is feasible: where |theta_d| falls
+    /// to w_b (at most half a cycle later). The new gait then starts at its crest.
+    Defer,
+}
+
+/// Diagnostics at the current state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Diagnostics {
+    pub torque: Vec<f64>,
+    /// Input power sum u_i phidot_i, W.
+    pub input_power: f64,
+    /// Dissipated power sum c_t v_i^2 + c_r thetadot_i^2, W.
+    pub dissipated_power: f64,
+    pub kinetic_energy: f64,
+    /// Largest |lateral velocity| of any wheel, m/s, from velocities rebuilt link by link.
+    pub slip_residual: f64,
+    pub wheel_speed: Vec<f64>,
+    pub link_rate: Vec<f64>,
+    pub control: ControlOutput,
+    pub nudot: [f64; 2],
+}
+
+/// The controlled snake robot.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    model: Model,
+    dt: f64,
+    t: f64,
+    state: Vec<f64>,
+    next: Vec<f64>,
+    /// The state before a split step, restored if its second half fails.
+    saved: Vec<f64>,
+    trace: Trace,
+    pending: Option<PendingSwitch>,
+    scratch: Scratch,
+    rk: Rk4,
+}
+
+impl Simulator {
+    /// The robot in its steady gait on `gait` with phase `phase` at its head (theta_d(0) =
+    /// w sin(phase)), head wheel at `head`, moving at the reference speed: F1 = F2 = 0.
+    pub fn new(
+        robot: RobotParams,
+        ctrl: ControllerParams,
+        integ: IntegrationParams,
+        gait: Gait,
+        phase: f64,
+        head: [f64; 2],
+    ) -> SimResult<Self> {
+        let model = Model::new(robot, ctrl)?;
+        integ.validate()?;
+        let gait = Gait::new(gait.w, gait.quarter_length)?;
+        check_range("phase", phase, -1e6, 1e6)?;
+        check_range("head", head[0], -1e9, 1e9)?;
+        check_range("head", head[1], -1e9, 1e9)?;
+        let trace = Trace::new(gait, phase, head);
+        let serp = trace.last().gait;
+        let n = robot.n;
+        let mut state = vec![0.0; model.state_len()];
+        state[X] = head[0];
+        state[Y] = head[1];
+        state[V] = ctrl.speed;
+        state[OMEGA] = serp.angle_derivs(0.0).1 * ctrl.speed;
+        steady_body_angles(&robot, &serp, &mut state[THETA..THETA + n]);
+        let sim = Self {
+            model,
+            dt: integ.dt,
+            t: 0.0,
+            next: state.clone(),
+            saved: state.clone(),
+            state,
+            trace,
+            pending: None,
+            scratch: Scratch::new(n),
+            rk: Rk4::new(model.state_len()),
+        };
+        Ok(sim)
+    }
+
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+    pub fn robot(&self) -> &RobotParams {
+        &self.model.robot
+    }
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+    pub fn state(&self) -> &[f64] {
+        &self.state
+    }
+    pub fn theta(&self) -> &[f64] {
+        &self.state[THETA..]
+    }
+    pub fn eta(&self) -> f64 {
+        self.state[ETA]
+    }
+    pub fn nu(&self) -> [f64; 2] {
+        [self.state[V], self.state[OMEGA]]
+    }
+    pub fn head(&self) -> [f64; 2] {
+        [self.state[X], self.state[Y]]
+    }
+    pub fn trace(&self) -> &Trace {
+        &self.trace
+    }
+    pub fn pending_switch(&self) -> Option<PendingSwitch> {
+        self.pending
+    }
+    /// The gait the head follows now.
+    pub fn gait(&self) -> Serpenoid {
+        self.trace.last().gait
+    }
+    /// (work in, |work| in, dissipated work) since the start, J.
+    pub fn work(&self) -> [f64; 3] {
+        [self.state[WORK_IN], self.state[WORK_ABS], self.state[WORK_DISS]]
+    }
+
+    /// Ask for a switch to `gait` when eta_1 reaches `at_eta` (now, if already past). A new
+    /// request replaces a pending one. Returns the switch as scheduled; on error nothing changes.
+    pub fn request_switch(
+        &mut self,
+        gait: Gait,
+        at_eta: f64,
+        rule: SwitchRule,
+        infeasible: Infeasible,
+    ) -> SimResult<PendingSwitch> {
+        let gait = Gait::new(gait.w, gait.quarter_length)?;
+        check_range("at_eta", at_eta, -1e12, 1e12)?;
+        let current = self.gait();
+        let mut eta = at_eta.max(self.eta());
+        if rule == SwitchRule::Continuous && current.angle(eta).abs() > gait.w {
+            match infeasible {
+                Infeasible::Reject => {
+                    return Err(SimError::InfeasibleSwitch {
+                        eta_sw: eta,
+                        theta_sw_abs: current.angle(eta).abs(),
+                        w_b: gait.w,
+                    })
+                }
+                Infeasible::Defer => eta = current.next_feasible_point(eta, gait.w),
+            }
+        }
+        let pending = PendingSwitch { eta, gait, rule };
+        if eta <= self.eta() {
+            self.fire(pending)?;
+            self.pending = None;
+        } else {
+            self.pending = Some(pending);
+        }
+        Ok(pending)
+    }
+
+    /// Drop a pending switch, if any.
+    pub fn cancel_switch(&mut self) {
+        self.pending = None;
+    }
+
+    fn fire(&mut self, p: PendingSwitch) -> SimResult<()> {
+        let eta = self.eta();
+        self.trace.switch(eta, p.gait, p.rule)?;
+        Ok(())
+    }
+
+    /// One integration step of dt. On error the state is unchanged.
+    pub fn step(&mut self) -> SimResult<()> {
+        let dt = self.dt;
+        let gait = self.gait();
+        self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, dt, &mut self.next)?;
+        match self.pending {
+            Some(p) if self.next[ETA] >= p.eta => self.step_through_switch(p, dt),
+            _ => {
+                std::mem::swap(&mut self.state, &mut self.next);
+                self.t += dt;
+                Ok(())
+            }
+        }
+    }
+
+    /// Split a step of `h` at the switch point: integrate to eta_1 = p.eta, switch, go on.
+    fn step_through_switch(&mut self, p: PendingSwitch, h: f64) -> SimResult<()> {
+        let gait = self.gait();
+        let (eta0, v0) = (self.state[ETA], self.state[V]);
+        let mut tau = ((p.eta - eta0) / v0).clamp(0.0, h);
+        for _ in 0..2 {
+            self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, tau, &mut self.next)?;
+            let (eta, v) = (self.next[ETA], self.next[V]);
+            tau = (tau + (p.eta - eta) / v).clamp(0.0, h);
+        }
+        self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, tau, &mut self.next)?;
+        self.saved.copy_from_slice(&self.state);
+        let saved_trace_len = self.trace.segments().len();
+        std::mem::swap(&mut self.state, &mut self.next);
+        let t0 = self.t;
+        self.t += tau;
+        let result = self.fire(p).and_then(|_| {
+            let gait = self.gait();
+            self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, h - tau, &mut self.next)
+        });
+        match result {
+            Ok(()) => {
+                std::mem::swap(&mut self.state, &mut self.next);
+                self.t = t0 + h;
+                self.pending = None;
+                Ok(())
+            }
+            Err(e) => {
+                std::mem::swap(&mut self.state, &mut self.saved);
+                self.t = t0;
+                self.trace.truncate(saved_trace_len);
+                Err(e)
+            }
+        }
+    }
+
+    /// Advance `steps` integration steps; stops at the first error (state of the last good step).
+    pub fn run_steps(&mut self, steps: u64) -> SimResult<()> {
+        for _ in 0..steps {
+            self.step()?;
+        }
+        Ok(())
+    }
+
+    /// Advance by `duration` seconds, rounded to whole steps.
+    pub fn run_for(&mut self, duration: f64) -> SimResult<()> {
+        check_range("duration", duration, 0.0, 1e7)?;
+        self.run_steps((duration / self.dt).round() as u64)
+    }
+
+    /// The n + 1 end points of the links, head tip first: link i spans points i and i + 1.
+    pub fn body_points_into(&self, out: &mut [[f64; 2]]) {
+        let l = self.model.robot.l;
+        let theta = self.theta();
+        let (s, c) = theta[0].sin_cos();
+        out[0] = [self.state[X] + l * s, self.state[Y] + l * c];
+        let mut d = [s, c];
+        for i in 0..theta.len() {
+            if i > 0 {
+                let (s, c) = theta[i].sin_cos();
+                d = [s, c];
+            }
+            out[i + 1] = [out[i][0] - 2.0 * l * d[0], out[i][1] - 2.0 * l * d[1]];
+        }
+    }
+
+    pub fn body_points(&self) -> Vec<[f64; 2]> {
+        let mut out = vec![[0.0; 2]; self.model.robot.n + 1];
+        self.body_points_into(&mut out);
+        out
+    }
+
+    /// Wheel positions P_i (link middles), head first.
+    pub fn wheel_positions(&self) -> Vec<[f64; 2]> {
+        let pts = self.body_points();
+        pts.windows(2).map(|w| [0.5 * (w[0][0] + w[1][0]), 0.5 * (w[0][1] + w[1][1])]).collect()
+    }
+
+    /// Distance of every wheel to the designed trace, m.
+    pub fn trace_gaps(&self) -> Vec<f64> {
+        let two_l = 2.0 * self.model.robot.l;
+        let eta = self.eta();
+        self.wheel_positions()
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let along = eta - two_l * i as f64;
+                self.trace.distance(*p, along - 1.5 * two_l, (along + 1.5 * two_l).min(eta))
+            })
+            .collect()
+    }
+
+    /// Torques, powers, energy, residuals and controller terms at the current state.
+    pub fn diagnostics(&mut self) -> SimResult<Diagnostics> {
+        let gait = self.gait();
+        let mut dy = vec![0.0; self.state.len()];
+        let (control, terms) = self.model.derivative(self.t, &self.state, &gait, &mut self.scratch, &mut dy)?;
+        let s = &self.scratch;
+        let robot = &self.model.robot;
+        // Rebuild wheel velocities link by link from positions: Pdot_{i+1} = Pdot_i
+        // - l thetadot_i n_i - l thetadot_{i+1} n_{i+1}, n_i = (cos, -sin); slip = Pdot_i . n_i.
+        let l = robot.l;
+        let mut pdot = [dy[X], dy[Y]];
+        let mut slip: f64 = 0.0;
+        for i in 0..robot.n {
+            let normal = [s.cos_theta[i], -s.sin_theta[i]];
+            if i > 0 {
+                let prev = [s.cos_theta[i - 1], -s.sin_theta[i - 1]];
+                let (wp, wi) = (s.link_rate[i - 1], s.link_rate[i]);
+                pdot = [
+                    pdot[0] - l * wp * prev[0] - l * wi * normal[0],
+                    pdot[1] - l * wp * prev[1] - l * wi * normal[1],
+                ];
+            }
+            slip = slip.max((pdot[0] * normal[0] + pdot[1] * normal[1]).abs());
+        }
+        Ok(Diagnostics {
+            torque: s.torque.clone(),
+            input_power: dy[WORK_IN],
+            dissipated_power: dy[WORK_DISS],
+            kinetic_energy: kinetic_energy(&terms, self.nu()),
+            slip_residual: slip,
+            wheel_speed: s.wheel_speed.clone(),
+            link_rate: s.link_rate.clone(),
+            control,
+            nudot: [dy[V], dy[OMEGA]],
+        })
+    }
+}
+
+/// Link angles of the body in its steady gait with the head at eta = 0 of `gait`: the passive
+/// chain is purely kinematic given the head's path, so follow the head along the trace from far
+/// behind (RK4 in arc length) until the start-up transient has died out.
+fn steady_body_angles(robot: &RobotParams, gait: &Serpenoid, theta: &mut [f64]) {
+    let n = robot.n;
+    let l = robot.l;
+    let lead_in = 6.0 * robot.body_length() + 4.0 * gait.cycle_length();
+    let ds = 0.1 * l;
+    let steps = (lead_in / ds).ceil() as usize;
+    let ds = lead_in / steps as f64;
+    // d theta_{i+1} / d s with the head at unit speed (DESIGN.md section 2 recursion).
+    let rates = |s: f64, th: &[f64], out: &mut [f64]| {
+        let (_, dth1, _) = gait.angle_derivs(s);
+        let (mut v, mut w) = (1.0, dth1);
+        out[0] = 0.0;
+        for i in 0..n - 1 {
+            let phi = th[i] - th[i + 1];
+            let (sp, cp) = phi.sin_cos();
+            let (v_next, w_next) = (v * cp + l * w * sp, v * sp / l - w * cp);
+            out[i + 1] = w_next;
+            (v, w) = (v_next, w_next);
+        }
+    };
+    let mut s = -lead_in;
+    theta.fill(gait.angle(s));
+    let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    for _ in 0..steps {
+        let stage = |th: &[f64], k: &[f64], h: f64, sh: f64, out: &mut [f64]| {
+            for i in 0..n {
+                out[i] = th[i] + h * k[i];
+            }
+            out[0] = gait.angle(sh);
+        };
+        rates(s, theta, &mut k1);
+        stage(theta, &k1, 0.5 * ds, s + 0.5 * ds, &mut tmp);
+        rates(s + 0.5 * ds, &tmp, &mut k2);
+        stage(theta, &k2, 0.5 * ds, s + 0.5 * ds, &mut tmp);
+        rates(s + 0.5 * ds, &tmp, &mut k3);
+        stage(theta, &k3, ds, s + ds, &mut tmp);
+        rates(s + ds, &tmp, &mut k4);
+        for i in 1..n {
+            theta[i] += ds / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        }
+        s += ds;
+        theta[0] = gait.angle(s);
+    }
+    theta[0] = gait.angle(0.0);
+}

@@ -1,0 +1,406 @@
+//! The designed trace: a serpenoid curve (paper eqs. 3-4) made of segments joined at switches
+//! (paper eq. 12, corrected in DESIGN.md section 4).
+//!
+//! Each segment prescribes the head angle theta_d(eta) = w sin(k eta + psi) from its start
+//! `eta_start` to the next segment's start. The world-frame curve integrates
+//! dx/deta = sin theta_d, dy/deta = cos theta_d (paper eq. 3) by 8-point Gauss-Legendre
+//! quadrature on panels of at most [`PANEL`] metres, which is exact to round-off for these
+//! smooth integrands.
+
+use crate::error::{SimError, SimResult};
+use crate::params::Gait;
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Longest quadrature panel, m.
+const PANEL: f64 = 0.25;
+
+/// 8-point Gauss-Legendre nodes and weights on [-1, 1].
+const GL_NODES: [f64; 8] = [
+    -0.960_289_856_497_536_2,
+    -0.796_666_477_413_626_7,
+    -0.525_532_409_916_329,
+    -0.183_434_642_495_649_8,
+    0.183_434_642_495_649_8,
+    0.525_532_409_916_329,
+    0.796_666_477_413_626_7,
+    0.960_289_856_497_536_2,
+];
+const GL_WEIGHTS: [f64; 8] = [
+    0.101_228_536_290_376_26,
+    0.222_381_034_453_374_47,
+    0.313_706_645_877_887_3,
+    0.362_683_783_378_362,
+    0.362_683_783_378_362,
+    0.313_706_645_877_887_3,
+    0.222_381_034_453_374_47,
+    0.101_228_536_290_376_26,
+];
+
+/// How the phase of the new segment is chosen at a switch.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SwitchRule {
+    /// Continuity-preserving phase: theta_d continuous and its slope sign kept (paper eq. 12,
+    /// Case 2, with the sign of k_b eta_sw corrected). Needs |theta_sw| <= w_b.
+    Continuous,
+    /// psi_b = 0 (paper Fig. 7): theta_d jumps and the head settles on an offset trace.
+    Naive,
+}
+
+/// theta_d(eta) = w sin(k eta + psi) with its first two derivatives in eta.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Serpenoid {
+    pub w: f64,
+    pub k: f64,
+    pub psi: f64,
+}
+
+impl Serpenoid {
+    pub fn new(gait: Gait, psi: f64) -> Self {
+        Self { w: gait.w, k: gait.k(), psi }
+    }
+
+    #[inline]
+    pub fn angle(&self, eta: f64) -> f64 {
+        self.w * (self.k * eta + self.psi).sin()
+    }
+
+    /// (theta_d, d theta_d / d eta, d^2 theta_d / d eta^2).
+    #[inline]
+    pub fn angle_derivs(&self, eta: f64) -> (f64, f64, f64) {
+        let (s, c) = (self.k * eta + self.psi).sin_cos();
+        (self.w * s, self.w * self.k * c, -self.w * self.k * self.k * s)
+    }
+
+    pub fn gait(&self) -> Gait {
+        Gait { w: self.w, quarter_length: FRAC_PI_2 / self.k }
+    }
+
+    /// Arc length of one full cycle, 4L, m.
+    pub fn cycle_length(&self) -> f64 {
+        2.0 * PI / self.k
+    }
+
+    /// Phase of the segment that continues `self` at `eta_sw` with `gait` (DESIGN.md section 4).
+    pub fn switched_phase(&self, eta_sw: f64, gait: Gait, rule: SwitchRule) -> SimResult<f64> {
+        let k_b = gait.k();
+        match rule {
+            SwitchRule::Naive => Ok(0.0),
+            SwitchRule::Continuous => {
+                let (theta_sw, slope, _) = self.angle_derivs(eta_sw);
+                // Tolerate round-off at a deferred switch, which fires where |theta_sw| = w_b.
+                if theta_sw.abs() > gait.w * (1.0 + 1e-9) {
+                    return Err(SimError::InfeasibleSwitch {
+                        eta_sw,
+                        theta_sw_abs: theta_sw.abs(),
+                        w_b: gait.w,
+                    });
+                }
+                let a = (theta_sw / gait.w).clamp(-1.0, 1.0).asin();
+                // Paper eq. 12 (corrected): keep theta_d and the sign of its slope.
+                Ok(if slope >= 0.0 { a - k_b * eta_sw } else { PI - a - k_b * eta_sw })
+            }
+        }
+    }
+
+    /// The first eta >= `eta` at which |theta_d| <= `w_b` with |theta_d| not growing, i.e. where
+    /// a continuous switch to amplitude `w_b` becomes feasible.
+    pub fn next_feasible_point(&self, eta: f64, w_b: f64) -> f64 {
+        if self.angle(eta).abs() <= w_b || w_b >= self.w {
+            return eta;
+        }
+        // |sin(phase)| > c on (asin c, pi - asin c) modulo pi: leave through the falling edge.
+        let asin_c = (w_b / self.w).asin();
+        let phase = self.k * eta + self.psi;
+        let exit = PI * (phase / PI).floor() + PI - asin_c;
+        let exit = if exit < phase { exit + PI } else { exit };
+        ((exit - self.psi) / self.k).max(eta)
+    }
+}
+
+/// One piece of the trace.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    /// Arc length at which this segment starts, m.
+    pub eta_start: f64,
+    pub gait: Serpenoid,
+    /// World position of the trace at `eta_start`, m.
+    pub start_xy: [f64; 2],
+    /// x of the segment's axis: the line x = const about which its curve oscillates, m.
+    pub axis_x: f64,
+}
+
+impl Segment {
+    fn new(eta_start: f64, gait: Serpenoid, start_xy: [f64; 2]) -> Self {
+        let cycle = gait.cycle_length();
+        // The axis is the cycle average of x: x_start + (1/4L) int_0^4L int_0^s sin theta.
+        let mut mean_dx = 0.0;
+        let panels = (cycle / PANEL).ceil().max(8.0) as usize;
+        let h = cycle / panels as f64;
+        let mut dx_at_panel_start = 0.0;
+        for p in 0..panels {
+            let a = eta_start + p as f64 * h;
+            for (node, weight) in GL_NODES.iter().zip(GL_WEIGHTS) {
+                let s = a + 0.5 * h * (1.0 + node);
+                let inner = dx_at_panel_start + integrate(&gait, a, s)[0];
+                mean_dx += 0.5 * h * weight * inner;
+            }
+            dx_at_panel_start += integrate(&gait, a, a + h)[0];
+        }
+        Self { eta_start, gait, start_xy, axis_x: start_xy[0] + mean_dx / cycle }
+    }
+
+    /// World position of the trace at `eta` (extrapolating the segment's own gait).
+    pub fn position(&self, eta: f64) -> [f64; 2] {
+        let d = integrate(&self.gait, self.eta_start, eta);
+        [self.start_xy[0] + d[0], self.start_xy[1] + d[1]]
+    }
+}
+
+/// int_a^b (sin theta_d, cos theta_d) d eta by composite Gauss-Legendre quadrature.
+pub fn integrate(gait: &Serpenoid, a: f64, b: f64) -> [f64; 2] {
+    let len = b - a;
+    if len == 0.0 {
+        return [0.0, 0.0];
+    }
+    let panels = (len.abs() / PANEL).ceil().max(1.0) as usize;
+    let h = len / panels as f64;
+    let (mut sx, mut sy) = (0.0, 0.0);
+    for p in 0..panels {
+        let mid = a + (p as f64 + 0.5) * h;
+        for (node, weight) in GL_NODES.iter().zip(GL_WEIGHTS) {
+            let (s, c) = gait.angle(mid + 0.5 * h * node).sin_cos();
+            sx += weight * s;
+            sy += weight * c;
+        }
+    }
+    [0.5 * h * sx, 0.5 * h * sy]
+}
+
+/// The whole designed trace: segments in increasing `eta_start`. The first segment extends
+/// backward without limit (the body lies on it at the start).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trace {
+    segments: Vec<Segment>,
+}
+
+impl Trace {
+    /// A trace of one gait whose point at eta = 0 is `origin` and whose phase there is `psi`.
+    pub fn new(gait: Gait, psi: f64, origin: [f64; 2]) -> Self {
+        Self { segments: vec![Segment::new(0.0, Serpenoid::new(gait, psi), origin)] }
+    }
+
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
+    pub fn last(&self) -> &Segment {
+        self.segments.last().expect("a trace has at least one segment")
+    }
+
+    /// Index of the segment in force at `eta`.
+    pub fn segment_index(&self, eta: f64) -> usize {
+        self.segments.partition_point(|s| s.eta_start <= eta).saturating_sub(1)
+    }
+
+    pub fn segment_at(&self, eta: f64) -> &Segment {
+        &self.segments[self.segment_index(eta)]
+    }
+
+    /// (theta_d, theta_d', theta_d'') at `eta`, across any number of switches.
+    pub fn angle_derivs(&self, eta: f64) -> (f64, f64, f64) {
+        self.segment_at(eta).gait.angle_derivs(eta)
+    }
+
+    /// World position of the trace at `eta`.
+    pub fn position(&self, eta: f64) -> [f64; 2] {
+        self.segment_at(eta).position(eta)
+    }
+
+    /// Append a segment at `eta_sw` (at or after the last one's start) with `gait`, its phase
+    /// chosen by `rule`. Returns the new segment. The trace is unchanged on error.
+    pub fn switch(&mut self, eta_sw: f64, gait: Gait, rule: SwitchRule) -> SimResult<&Segment> {
+        let last = *self.last();
+        if !(eta_sw >= last.eta_start) {
+            return Err(SimError::InvalidParam {
+                name: "eta_sw",
+                value: format!("{eta_sw}"),
+                allowed: format!("[{}, inf)", last.eta_start),
+            });
+        }
+        let psi = last.gait.switched_phase(eta_sw, gait, rule)?;
+        let segment = Segment::new(eta_sw, Serpenoid::new(gait, psi), last.position(eta_sw));
+        if segment.eta_start == last.eta_start {
+            self.segments.pop();
+        }
+        self.segments.push(segment);
+        Ok(self.last())
+    }
+
+    /// Drop the segments after the first `len` (undo of a failed switch).
+    pub(crate) fn truncate(&mut self, len: usize) {
+        self.segments.truncate(len.max(1));
+    }
+
+    /// Points of the world-frame curve from `eta_from` to `eta_to`, every `ds` metres at most,
+    /// with the exact end points.
+    pub fn curve(&self, eta_from: f64, eta_to: f64, ds: f64) -> Vec<[f64; 2]> {
+        let count = ((eta_to - eta_from) / ds).ceil().max(1.0) as usize;
+        let h = (eta_to - eta_from) / count as f64;
+        let mut points = Vec::with_capacity(count + 1);
+        let mut eta = eta_from;
+        let mut p = self.position(eta);
+        points.push(p);
+        for i in 1..=count {
+            let next = eta_from + i as f64 * h;
+            // Integrate piecewise so no panel straddles a switch.
+            let mut a = eta;
+            while a < next {
+                let seg = self.segment_at(a);
+                let seg_end = self
+                    .segments
+                    .get(self.segment_index(a) + 1)
+                    .map_or(f64::INFINITY, |s| s.eta_start);
+                let b = next.min(seg_end);
+                let d = integrate(&seg.gait, a, b);
+                p = [p[0] + d[0], p[1] + d[1]];
+                a = b;
+            }
+            points.push(p);
+            eta = next;
+        }
+        points
+    }
+
+    /// Distance from `point` to the curve between `eta_from` and `eta_to`: the nearest chord of a
+    /// fine sampling, refined by Newton steps on the exact curve.
+    pub fn distance(&self, point: [f64; 2], eta_from: f64, eta_to: f64) -> f64 {
+        const DS: f64 = 0.02;
+        let pts = self.curve(eta_from, eta_to, DS);
+        let h = (eta_to - eta_from) / (pts.len() - 1) as f64;
+        let (mut best, mut best_eta) = (f64::INFINITY, eta_from);
+        for (i, pair) in pts.windows(2).enumerate() {
+            let (d, t) = point_segment(point, pair[0], pair[1]);
+            if d < best {
+                best = d;
+                best_eta = eta_from + (i as f64 + t) * h;
+            }
+        }
+        // Newton on g(eta) = (X(eta) - p) . X'(eta) = 0, X' = (sin, cos), X'' = theta' (cos, -sin).
+        let mut eta = best_eta;
+        for _ in 0..4 {
+            let x = self.position(eta);
+            let (th, dth, _) = self.angle_derivs(eta);
+            let (s, c) = th.sin_cos();
+            let r = [x[0] - point[0], x[1] - point[1]];
+            let g = r[0] * s + r[1] * c;
+            let dg = 1.0 + dth * (r[0] * c - r[1] * s);
+            if dg <= 0.0 {
+                break;
+            }
+            eta = (eta - g / dg).clamp(eta_from, eta_to);
+        }
+        let x = self.position(eta);
+        best.min(((x[0] - point[0]).powi(2) + (x[1] - point[1]).powi(2)).sqrt())
+    }
+}
+
+/// Distance from `p` to the segment ab and the parameter t in [0, 1] of the nearest point.
+pub fn point_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> (f64, f64) {
+    let ab = [b[0] - a[0], b[1] - a[1]];
+    let ap = [p[0] - a[0], p[1] - a[1]];
+    let len2 = ab[0] * ab[0] + ab[1] * ab[1];
+    let t = if len2 > 0.0 { ((ap[0] * ab[0] + ap[1] * ab[1]) / len2).clamp(0.0, 1.0) } else { 0.0 };
+    let d = [ap[0] - t * ab[0], ap[1] - t * ab[1]];
+    ((d[0] * d[0] + d[1] * d[1]).sqrt(), t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn continuous_switch_keeps_angle_and_slope_sign() {
+        let mut trace = Trace::new(Gait::default(), 0.0, [0.0, 0.0]);
+        for (i, eta_sw) in [0.3, 1.7, 3.1, 4.4, 6.0, 7.9].iter().enumerate() {
+            let gait = Gait::new(0.8 + 0.05 * i as f64, 1.5 + 0.4 * i as f64).unwrap();
+            let before = trace.last().gait.angle_derivs(*eta_sw);
+            let seg = *trace.switch(*eta_sw, gait, SwitchRule::Continuous).unwrap();
+            let after = seg.gait.angle_derivs(*eta_sw);
+            assert!((before.0 - after.0).abs() < 1e-14, "{before:?} {after:?}");
+            assert_eq!(before.1 >= 0.0, after.1 >= 0.0, "slope sign at {eta_sw}");
+            // And the position of the curve is continuous.
+            let p_new = seg.position(*eta_sw + 1e-9);
+            let p_old = trace.segments()[i].position(*eta_sw);
+            assert!((p_new[0] - p_old[0]).abs() < 1e-8 && (p_new[1] - p_old[1]).abs() < 1e-8);
+        }
+    }
+
+    #[test]
+    fn naive_switch_jumps() {
+        let mut trace = Trace::new(Gait::default(), 0.0, [0.0, 0.0]);
+        let eta_sw = 1.0;
+        let before = trace.angle_derivs(eta_sw).0;
+        trace.switch(eta_sw, Gait::new(0.6, 1.0).unwrap(), SwitchRule::Naive).unwrap();
+        let after = trace.angle_derivs(eta_sw).0;
+        assert!((before - after).abs() > 0.1);
+    }
+
+    #[test]
+    fn infeasible_switch_is_rejected_and_trace_unchanged() {
+        let mut trace = Trace::new(Gait::default(), 0.0, [0.0, 0.0]);
+        // At eta = L the angle is at its peak w = pi/4 > 0.3.
+        let before = trace.clone();
+        let err = trace.switch(2.5, Gait::new(0.3, 2.0).unwrap(), SwitchRule::Continuous);
+        assert!(matches!(err, Err(SimError::InfeasibleSwitch { .. })));
+        assert_eq!(trace, before);
+    }
+
+    #[test]
+    fn next_feasible_point_is_where_angle_falls_to_new_amplitude() {
+        let gait = Serpenoid::new(Gait::default(), 0.3);
+        for eta in [0.0, 1.0, 2.2, 2.5, 3.7, 6.1, 7.5] {
+            let w_b = 0.4;
+            let e = gait.next_feasible_point(eta, w_b);
+            assert!(e >= eta);
+            let (th, dth, _) = gait.angle_derivs(e);
+            assert!(th.abs() <= w_b + 1e-12, "eta {eta} -> {e}: theta {th}");
+            if e > eta {
+                assert!((th.abs() - w_b).abs() < 1e-12);
+                assert!(th * dth <= 0.0, "|theta| must be falling");
+                // No earlier feasible point in between.
+                let mid = 0.5 * (eta + e);
+                assert!(gait.angle(mid).abs() > w_b - 1e-12 || (e - eta) < 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn curve_of_zero_amplitude_limit_is_straight_and_axis_is_centred() {
+        // A full cycle of a serpenoid advances y by 4L * J0(w); check against J0 series.
+        let gait = Gait::default();
+        let trace = Trace::new(gait, 0.0, [0.0, 0.0]);
+        let p = trace.position(4.0 * gait.quarter_length);
+        let w: f64 = gait.w;
+        let j0 = (0..30).fold(0.0, |acc, m| {
+            let fact: f64 = (1..=m).map(|i| i as f64).product();
+            acc + (-1.0f64).powi(m) * (w / 2.0).powi(2 * m) / (fact * fact)
+        });
+        assert!((p[1] - 4.0 * gait.quarter_length * j0).abs() < 1e-12, "{p:?}");
+        assert!(p[0].abs() < 1e-12);
+        // With psi = 0 the curve starts on its axis' left crossing and swings to +x first.
+        assert!(trace.last().axis_x > 0.0);
+    }
+
+    #[test]
+    fn distance_to_curve_matches_known_offset() {
+        let trace = Trace::new(Gait::default(), 0.0, [0.0, 0.0]);
+        // A point 0.1 m to the left of the curve's normal at eta = 3.3.
+        let eta = 3.3;
+        let x = trace.position(eta);
+        let th = trace.angle_derivs(eta).0;
+        let normal = [th.cos(), -th.sin()];
+        let p = [x[0] + 0.1 * normal[0], x[1] + 0.1 * normal[1]];
+        let d = trace.distance(p, 0.0, 8.0);
+        assert!((d - 0.1).abs() < 1e-9, "{d}");
+    }
+}
