@@ -14,10 +14,14 @@
 //! - [`env`], [`batch`]: the environment step and its rayon-parallel batch.
 //! - [`render`]: frames drawn with tiny-skia.
 
+pub mod batch;
 pub mod controller;
 pub mod dynamics;
+pub mod env;
 pub mod error;
+pub mod geometry;
 pub mod params;
+pub mod render;
 pub mod sim;
 pub mod trace;
 

@@ -309,6 +309,12 @@ impl Simulator {
         Ok(pending)
     }
 
+    /// Move the robot and its trace by `dx` across the course.
+    pub fn shift_x(&mut self, dx: f64) {
+        self.state[X] += dx;
+        self.trace.shift_x(dx);
+    }
+
     /// Drop a pending switch, if any.
     pub fn cancel_switch(&mut self) {
         self.pending = None;

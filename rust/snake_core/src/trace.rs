@@ -2,39 +2,41 @@
 //! (paper eq. 12, corrected in DESIGN.md section 4).
 //!
 //! Each segment prescribes the head angle theta_d(eta) = w sin(k eta + psi) from its start
-//! `eta_start` to the next segment's start. The world-frame curve integrates
-//! dx/deta = sin theta_d, dy/deta = cos theta_d (paper eq. 3) by 8-point Gauss-Legendre
-//! quadrature on panels of at most [`PANEL`] metres, which is exact to round-off for these
-//! smooth integrands.
+//! `eta_start` to the next segment's start. Its world-frame curve integrates
+//! dx/deta = sin theta_d, dy/deta = cos theta_d (paper eq. 3) in closed form with the
+//! Jacobi-Anger expansions sin(w sin u) = 2 sum_odd J_m(w) sin(m u) and
+//! cos(w sin u) = J_0(w) + 2 sum_even J_m(w) cos(m u); for w <= 1.5 the series truncated after
+//! m = [`BESSEL_TERMS`] - 1 is exact to round-off (checked against Gauss-Legendre quadrature in
+//! the tests). The same series give each segment's axis (the cycle mean of x) exactly.
 
 use crate::error::{SimError, SimResult};
 use crate::params::Gait;
 use std::f64::consts::{FRAC_PI_2, PI};
 
-/// Longest quadrature panel, m.
-const PANEL: f64 = 0.25;
+/// Orders 0..BESSEL_TERMS of J_m(w) kept in the series (J_17(1.5) < 1e-17).
+pub const BESSEL_TERMS: usize = 18;
 
-/// 8-point Gauss-Legendre nodes and weights on [-1, 1].
-const GL_NODES: [f64; 8] = [
-    -0.960_289_856_497_536_2,
-    -0.796_666_477_413_626_7,
-    -0.525_532_409_916_329,
-    -0.183_434_642_495_649_8,
-    0.183_434_642_495_649_8,
-    0.525_532_409_916_329,
-    0.796_666_477_413_626_7,
-    0.960_289_856_497_536_2,
-];
-const GL_WEIGHTS: [f64; 8] = [
-    0.101_228_536_290_376_26,
-    0.222_381_034_453_374_47,
-    0.313_706_645_877_887_3,
-    0.362_683_783_378_362,
-    0.362_683_783_378_362,
-    0.313_706_645_877_887_3,
-    0.222_381_034_453_374_47,
-    0.101_228_536_290_376_26,
-];
+/// J_0(w) .. J_{BESSEL_TERMS-1}(w) by their power series (|w| <= 1.5 converges fast).
+pub fn bessel_j(w: f64) -> [f64; BESSEL_TERMS] {
+    let mut out = [0.0; BESSEL_TERMS];
+    let half = 0.5 * w;
+    let mut lead = 1.0; // (w/2)^m / m!
+    for (m, out_m) in out.iter_mut().enumerate() {
+        if m > 0 {
+            lead *= half / m as f64;
+        }
+        let (mut term, mut sum) = (lead, lead);
+        for j in 1..30 {
+            term *= -half * half / (j as f64 * (j + m) as f64);
+            sum += term;
+            if term.abs() < 1e-18 * sum.abs() {
+                break;
+            }
+        }
+        *out_m = sum;
+    }
+    out
+}
 
 /// How the phase of the new segment is chosen at a switch.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -127,53 +129,63 @@ pub struct Segment {
     pub start_xy: [f64; 2],
     /// x of the segment's axis: the line x = const about which its curve oscillates, m.
     pub axis_x: f64,
+    /// J_m(w) of the gait, for the closed-form curve.
+    bessel: [f64; BESSEL_TERMS],
 }
 
 impl Segment {
     fn new(eta_start: f64, gait: Serpenoid, start_xy: [f64; 2]) -> Self {
-        let cycle = gait.cycle_length();
-        // The axis is the cycle average of x: x_start + (1/4L) int_0^4L int_0^s sin theta.
+        let bessel = bessel_j(gait.w);
+        let phase0 = gait.k * eta_start + gait.psi;
+        // Cycle mean of x: x_start + sum_odd 2 J_m cos(m phase0) / (m k).
         let mut mean_dx = 0.0;
-        let panels = (cycle / PANEL).ceil().max(8.0) as usize;
-        let h = cycle / panels as f64;
-        let mut dx_at_panel_start = 0.0;
-        for p in 0..panels {
-            let a = eta_start + p as f64 * h;
-            for (node, weight) in GL_NODES.iter().zip(GL_WEIGHTS) {
-                let s = a + 0.5 * h * (1.0 + node);
-                let inner = dx_at_panel_start + integrate(&gait, a, s)[0];
-                mean_dx += 0.5 * h * weight * inner;
+        for_multiples(phase0, |m, _, cos_m| {
+            if m % 2 == 1 {
+                mean_dx += 2.0 * bessel[m] * cos_m / (m as f64 * gait.k);
             }
-            dx_at_panel_start += integrate(&gait, a, a + h)[0];
-        }
-        Self { eta_start, gait, start_xy, axis_x: start_xy[0] + mean_dx / cycle }
+        });
+        Self { eta_start, gait, start_xy, axis_x: start_xy[0] + mean_dx, bessel }
     }
 
-    /// World position of the trace at `eta` (extrapolating the segment's own gait).
+    /// World position of the trace at `eta` (extrapolating the segment's own gait), paper eq. 3
+    /// integrated in closed form.
     pub fn position(&self, eta: f64) -> [f64; 2] {
-        let d = integrate(&self.gait, self.eta_start, eta);
-        [self.start_xy[0] + d[0], self.start_xy[1] + d[1]]
+        let k = self.gait.k;
+        let b = &self.bessel;
+        let (phase0, phase) = (k * self.eta_start + self.gait.psi, k * eta + self.gait.psi);
+        let mut dx = 0.0;
+        let mut dy = b[0] * (eta - self.eta_start);
+        for_multiples(phase, |m, sin_m, cos_m| {
+            let c = 2.0 * b[m] / (m as f64 * k);
+            if m % 2 == 1 {
+                dx -= c * cos_m;
+            } else {
+                dy += c * sin_m;
+            }
+        });
+        for_multiples(phase0, |m, sin_m, cos_m| {
+            let c = 2.0 * b[m] / (m as f64 * k);
+            if m % 2 == 1 {
+                dx += c * cos_m;
+            } else {
+                dy -= c * sin_m;
+            }
+        });
+        [self.start_xy[0] + dx, self.start_xy[1] + dy]
     }
 }
 
-/// int_a^b (sin theta_d, cos theta_d) d eta by composite Gauss-Legendre quadrature.
-pub fn integrate(gait: &Serpenoid, a: f64, b: f64) -> [f64; 2] {
-    let len = b - a;
-    if len == 0.0 {
-        return [0.0, 0.0];
+/// Call f(m, sin(m u), cos(m u)) for m = 1..BESSEL_TERMS (Chebyshev recurrence from one sincos).
+#[inline]
+fn for_multiples(u: f64, mut f: impl FnMut(usize, f64, f64)) {
+    let (s1, c1) = u.sin_cos();
+    let (mut s_prev, mut c_prev) = (0.0, 1.0);
+    let (mut s_m, mut c_m) = (s1, c1);
+    for m in 1..BESSEL_TERMS {
+        f(m, s_m, c_m);
+        let (s_next, c_next) = (2.0 * c1 * s_m - s_prev, 2.0 * c1 * c_m - c_prev);
+        (s_prev, c_prev, s_m, c_m) = (s_m, c_m, s_next, c_next);
     }
-    let panels = (len.abs() / PANEL).ceil().max(1.0) as usize;
-    let h = len / panels as f64;
-    let (mut sx, mut sy) = (0.0, 0.0);
-    for p in 0..panels {
-        let mid = a + (p as f64 + 0.5) * h;
-        for (node, weight) in GL_NODES.iter().zip(GL_WEIGHTS) {
-            let (s, c) = gait.angle(mid + 0.5 * h * node).sin_cos();
-            sx += weight * s;
-            sy += weight * c;
-        }
-    }
-    [0.5 * h * sx, 0.5 * h * sy]
 }
 
 /// The whole designed trace: segments in increasing `eta_start`. The first segment extends
@@ -236,6 +248,22 @@ impl Trace {
         Ok(self.last())
     }
 
+    /// Axis x of the segment that a switch at `eta_sw` to `gait` (continuous rule) would start,
+    /// without changing the trace.
+    pub fn axis_if_switched(&self, eta_sw: f64, gait: Gait) -> SimResult<f64> {
+        let last = self.last();
+        let psi = last.gait.switched_phase(eta_sw, gait, SwitchRule::Continuous)?;
+        Ok(Segment::new(eta_sw, Serpenoid::new(gait, psi), last.position(eta_sw)).axis_x)
+    }
+
+    /// Move the whole trace by `dx` across the course.
+    pub(crate) fn shift_x(&mut self, dx: f64) {
+        for s in &mut self.segments {
+            s.start_xy[0] += dx;
+            s.axis_x += dx;
+        }
+    }
+
     /// Drop the segments after the first `len` (undo of a failed switch).
     pub(crate) fn truncate(&mut self, len: usize) {
         self.segments.truncate(len.max(1));
@@ -246,29 +274,21 @@ impl Trace {
     pub fn curve(&self, eta_from: f64, eta_to: f64, ds: f64) -> Vec<[f64; 2]> {
         let count = ((eta_to - eta_from) / ds).ceil().max(1.0) as usize;
         let h = (eta_to - eta_from) / count as f64;
-        let mut points = Vec::with_capacity(count + 1);
-        let mut eta = eta_from;
-        let mut p = self.position(eta);
-        points.push(p);
-        for i in 1..=count {
-            let next = eta_from + i as f64 * h;
-            // Integrate piecewise so no panel straddles a switch.
-            let mut a = eta;
-            while a < next {
-                let seg = self.segment_at(a);
-                let seg_end = self
-                    .segments
-                    .get(self.segment_index(a) + 1)
-                    .map_or(f64::INFINITY, |s| s.eta_start);
-                let b = next.min(seg_end);
-                let d = integrate(&seg.gait, a, b);
-                p = [p[0] + d[0], p[1] + d[1]];
-                a = b;
+        (0..=count).map(|i| self.position(eta_from + i as f64 * h)).collect()
+    }
+
+    /// eta at which the trace reaches height `y` (the curve is monotonic in y for w < pi/2),
+    /// searched from `eta_guess` by Newton steps on y(eta) - y = 0, y' = cos theta_d.
+    pub fn eta_at_y(&self, y: f64, eta_guess: f64) -> f64 {
+        let mut eta = eta_guess;
+        for _ in 0..8 {
+            let err = self.position(eta)[1] - y;
+            eta -= err / self.angle_derivs(eta).0.cos();
+            if err.abs() < 1e-10 {
+                break;
             }
-            points.push(p);
-            eta = next;
         }
-        points
+        eta
     }
 
     /// Distance from `point` to the curve between `eta_from` and `eta_to`: the nearest chord of a
@@ -318,6 +338,46 @@ pub fn point_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> (f64, f64) {
 mod tests {
     use super::*;
 
+    /// int_a^b (sin theta_d, cos theta_d) by composite 8-point Gauss-Legendre quadrature.
+    fn quadrature(gait: &Serpenoid, a: f64, b: f64) -> [f64; 2] {
+        const NODES: [f64; 4] = [0.183_434_642_495_649_8, 0.525_532_409_916_329, 0.796_666_477_413_626_7, 0.960_289_856_497_536_2];
+        const WEIGHTS: [f64; 4] = [0.362_683_783_378_362, 0.313_706_645_877_887_3, 0.222_381_034_453_374_47, 0.101_228_536_290_376_26];
+        let panels = ((b - a).abs() / 0.05).ceil().max(1.0) as usize;
+        let h = (b - a) / panels as f64;
+        let mut sum = [0.0, 0.0];
+        for p in 0..panels {
+            let mid = a + (p as f64 + 0.5) * h;
+            for (x, wt) in NODES.iter().zip(WEIGHTS) {
+                for sign in [-1.0, 1.0] {
+                    let (s, c) = gait.angle(mid + sign * 0.5 * h * x).sin_cos();
+                    sum[0] += 0.5 * h * wt * s;
+                    sum[1] += 0.5 * h * wt * c;
+                }
+            }
+        }
+        sum
+    }
+
+    #[test]
+    fn closed_form_curve_matches_quadrature() {
+        for (w, ql, psi) in [(0.2, 0.7, 0.1), (0.785, 2.5, -1.0), (1.2, 1.3, 2.0), (1.5, 4.0, 0.5)] {
+            let gait = Gait::new(w, ql).unwrap();
+            let trace = Trace::new(gait, psi, [0.3, -0.2]);
+            for eta in [-7.3, -1.0, 0.4, 3.9, 12.5] {
+                let q = quadrature(&trace.last().gait, 0.0, eta);
+                let p = trace.position(eta);
+                assert!((p[0] - 0.3 - q[0]).abs() < 1e-12, "x at {eta}: {} vs {}", p[0] - 0.3, q[0]);
+                assert!((p[1] + 0.2 - q[1]).abs() < 1e-12, "y at {eta}");
+            }
+            // The axis is the cycle mean of x.
+            let seg = trace.last();
+            let cycle = seg.gait.cycle_length();
+            let samples = 4000;
+            let mean = (0..samples).map(|i| trace.position((i as f64 + 0.5) * cycle / samples as f64)[0]).sum::<f64>() / samples as f64;
+            assert!((mean - seg.axis_x).abs() < 1e-6, "{mean} vs {}", seg.axis_x);
+        }
+    }
+
     #[test]
     fn continuous_switch_keeps_angle_and_slope_sign() {
         let mut trace = Trace::new(Gait::default(), 0.0, [0.0, 0.0]);
@@ -329,9 +389,9 @@ mod tests {
             assert!((before.0 - after.0).abs() < 1e-14, "{before:?} {after:?}");
             assert_eq!(before.1 >= 0.0, after.1 >= 0.0, "slope sign at {eta_sw}");
             // And the position of the curve is continuous.
-            let p_new = seg.position(*eta_sw + 1e-9);
+            let p_new = seg.position(*eta_sw);
             let p_old = trace.segments()[i].position(*eta_sw);
-            assert!((p_new[0] - p_old[0]).abs() < 1e-8 && (p_new[1] - p_old[1]).abs() < 1e-8);
+            assert!((p_new[0] - p_old[0]).abs() < 1e-13 && (p_new[1] - p_old[1]).abs() < 1e-13);
         }
     }
 

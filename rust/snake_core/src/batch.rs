@@ -1,0 +1,93 @@
+//! Many environments stepped together, in parallel on a rayon pool. Each environment runs the
+//! same code as a single one, so a batch reproduces single environments bit for bit.
+
+use crate::env::{Env, StepInfo, OBS_DIM};
+use crate::error::{SimError, SimResult};
+use crate::geometry::Scenario;
+use rayon::prelude::*;
+
+/// What to do with one environment in a batch step.
+#[derive(Debug, Clone)]
+pub enum Command {
+    /// Apply this action.
+    Step([f64; 3]),
+    /// Start a new episode in this scenario with this gait phase (the action is ignored).
+    Reset(Scenario, f64),
+}
+
+/// A batch of environments and the pool that steps them.
+pub struct BatchEnv {
+    envs: Vec<Env>,
+    pool: Option<rayon::ThreadPool>,
+}
+
+impl BatchEnv {
+    /// `threads` = 1 steps sequentially on the caller's thread.
+    pub fn new(envs: Vec<Env>, threads: usize) -> SimResult<Self> {
+        if envs.is_empty() || !(1..=256).contains(&threads) {
+            return Err(SimError::InvalidParam {
+                name: if envs.is_empty() { "num_envs" } else { "num_threads" },
+                value: if envs.is_empty() { "0".into() } else { threads.to_string() },
+                allowed: "[1, 256]".into(),
+            });
+        }
+        let pool = (threads > 1)
+            .then(|| rayon::ThreadPoolBuilder::new().num_threads(threads).build())
+            .transpose()
+            .map_err(|_| SimError::InvalidParam {
+                name: "num_threads",
+                value: threads.to_string(),
+                allowed: "a number of threads the OS can start".into(),
+            })?;
+        Ok(Self { envs, pool })
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+    pub fn envs(&self) -> &[Env] {
+        &self.envs
+    }
+    pub fn env_mut(&mut self, i: usize) -> &mut Env {
+        &mut self.envs[i]
+    }
+
+    /// Run one command per environment, writing observations (len x OBS_DIM) and step infos.
+    /// Actions are checked first: on error nothing has changed.
+    pub fn step(&mut self, commands: &[Command], obs: &mut [f32], infos: &mut [StepInfo]) -> SimResult<()> {
+        assert_eq!(commands.len(), self.envs.len());
+        for c in commands {
+            if let Command::Step(a) = c {
+                if a.iter().any(|x| !x.is_finite()) {
+                    return Err(SimError::InvalidParam {
+                        name: "actions",
+                        value: format!("{a:?}"),
+                        allowed: "finite values (clipped to [-1, 1])".into(),
+                    });
+                }
+            }
+        }
+        let work = |(((env, command), obs), info): (((&mut Env, &Command), &mut [f32]), &mut StepInfo)| {
+            let result = match command {
+                Command::Step(a) => env.step(*a).map(|i| *info = i),
+                Command::Reset(scenario, phase) => {
+                    *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
+                    env.reset(Some(scenario.clone()), *phase)
+                }
+            };
+            env.observe(obs);
+            result
+        };
+        let jobs = self.envs.iter_mut().zip(commands).zip(obs.chunks_mut(OBS_DIM)).zip(infos.iter_mut());
+        match &self.pool {
+            None => jobs.map(work).collect::<SimResult<Vec<()>>>()?,
+            Some(pool) => pool.install(|| {
+                jobs.collect::<Vec<_>>().into_par_iter().map(work).collect::<SimResult<Vec<()>>>()
+            })?,
+        };
+        Ok(())
+    }
+}

@@ -1,0 +1,507 @@
+//! The step of SnakeAvoid-v0: one decision of the agent followed by many RK4 steps of the
+//! controlled robot, with contact checked at every integration step.
+//!
+//! The agent never outputs torques. Each decision picks the post-switch gait (w, L) and whether
+//! and where within the next interval to switch; the switch always keeps theta_d continuous
+//! (paper eq. 12, corrected), and one that is infeasible where asked (|theta_sw| > w_b) is
+//! deferred to the first feasible point. The observation layout, ranges and reward terms are
+//! documented once here and re-exported to Python (`obs_names`, `OBS_*`).
+
+use crate::error::{check_range, SimError, SimResult};
+use crate::geometry::{clearance, Clearance, Scenario, Shape};
+use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
+use crate::sim::{Infeasible, Simulator};
+use crate::trace::{bessel_j, SwitchRule};
+
+/// Clearances beyond this are reported as this, m.
+pub const CLEARANCE_HORIZON: f64 = 5.0;
+/// Relative positions are clipped to +-this, m.
+pub const RANGE: f64 = 20.0;
+/// Lateral offsets are clipped to +-this, m.
+pub const LATERAL: f64 = 10.0;
+/// Obstacles described in the observation.
+pub const OBSTACLE_SLOTS: usize = 2;
+/// Entries per obstacle slot.
+pub const SLOT_LEN: usize = 10;
+/// Entries before the obstacle slots.
+pub const BASE_LEN: usize = 11;
+/// Length of the observation vector.
+pub const OBS_DIM: usize = BASE_LEN + OBSTACLE_SLOTS * SLOT_LEN;
+
+/// One observation entry: (name, low, high, unit).
+type Field = (&'static str, f64, f64, &'static str);
+
+/// The entries before the obstacle slots.
+const BASE_FIELDS: [Field; BASE_LEN] = [
+    ("sin_phase", -1.0, 1.0, "1"),
+    ("cos_phase", -1.0, 1.0, "1"),
+    ("w", 0.0, Gait::W_MAX, "rad"),
+    ("L", 0.0, 50.0, "m"),
+    ("axis_offset", -LATERAL, LATERAL, "m"),
+    ("nominal_axis_offset", -LATERAL, LATERAL, "m"),
+    ("head_x", -LATERAL, LATERAL, "m"),
+    ("clearance", -1.0, CLEARANCE_HORIZON, "m"),
+    ("left_wall_gap", -1.0, CLEARANCE_HORIZON, "m"),
+    ("right_wall_gap", -1.0, CLEARANCE_HORIZON, "m"),
+    ("switch_pending", 0.0, 1.0, "1"),
+];
+
+/// The entries of one obstacle slot.
+const SLOT_FIELDS: [Field; SLOT_LEN] = [
+    ("present", 0.0, 1.0, "1"),
+    ("dx_head", -RANGE, RANGE, "m"),
+    ("dy_head", -RANGE, RANGE, "m"),
+    ("dy_tail", -RANGE, RANGE, "m"),
+    ("half_width", 0.0, 5.0, "m"),
+    ("half_depth", 0.0, 5.0, "m"),
+    ("is_circle", 0.0, 1.0, "1"),
+    ("trace_dx_near", -LATERAL, LATERAL, "m"),
+    ("trace_dx_mid", -LATERAL, LATERAL, "m"),
+    ("trace_dx_far", -LATERAL, LATERAL, "m"),
+];
+
+fn field(i: usize) -> &'static Field {
+    if i < BASE_LEN {
+        &BASE_FIELDS[i]
+    } else {
+        &SLOT_FIELDS[(i - BASE_LEN) % SLOT_LEN]
+    }
+}
+
+/// (name, low, high, unit) of every observation entry, in order.
+pub fn observation_layout() -> Vec<(String, f64, f64, &'static str)> {
+    (0..OBS_DIM)
+        .map(|i| {
+            let (name, lo, hi, unit) = *field(i);
+            let name = if i < BASE_LEN {
+                name.to_string()
+            } else {
+                format!("obstacle{}_{}", (i - BASE_LEN) / SLOT_LEN + 1, name)
+            };
+            (name, lo, hi, unit)
+        })
+        .collect()
+}
+
+/// Weights of the reward terms (all >= 0; each term's sign is fixed).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardWeights {
+    /// Per metre of the head's progress along +y. Default 1.
+    pub progress: f64,
+    /// Per env step with any contact of a link with an obstacle or wall. Default 10.
+    pub contact: f64,
+    /// Per metre of trace travelled, per metre of the trace axis' offset from the course line.
+    /// Default 0.2.
+    pub axis: f64,
+    /// Per metre of extra path beyond the nominal gait's for the same progress. Default 2.
+    pub path: f64,
+    /// Per joule of joint work |u . phidot| dt. Default 0.
+    pub energy: f64,
+    /// Once, when the whole body has passed the last obstacle. Default 10.
+    pub success: f64,
+}
+
+impl Default for RewardWeights {
+    fn default() -> Self {
+        Self { progress: 1.0, contact: 10.0, axis: 0.2, path: 2.0, energy: 0.0, success: 10.0 }
+    }
+}
+
+/// Everything fixed for the life of an environment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnvConfig {
+    pub robot: RobotParams,
+    pub ctrl: ControllerParams,
+    pub integ: IntegrationParams,
+    /// The gait the robot starts in and returns to. Default w = pi/4, L = 2.5 m (paper Fig. 6b).
+    pub nominal: Gait,
+    /// RK4 steps per env step. Default 100 (0.5 s at dt = 5 ms).
+    pub decision_steps: u32,
+    /// Range of the post-switch amplitude w, rad. Default [0.35, 1.1].
+    pub w_range: [f64; 2],
+    /// Range of the post-switch quarter-cycle length L, m. Default [1.0, 4.0].
+    pub l_range: [f64; 2],
+    pub weights: RewardWeights,
+    /// End the episode at the first contact. Default true.
+    pub terminate_on_contact: bool,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            robot: RobotParams::default(),
+            ctrl: ControllerParams { speed: 1.0, torque_limit: Some(10.0), ..ControllerParams::default() },
+            integ: IntegrationParams::default(),
+            nominal: Gait::default(),
+            decision_steps: 100,
+            w_range: [0.35, 1.1],
+            l_range: [1.0, 4.0],
+            weights: RewardWeights::default(),
+            terminate_on_contact: true,
+        }
+    }
+}
+
+impl EnvConfig {
+    pub fn validate(&self) -> SimResult<()> {
+        self.robot.validate()?;
+        self.ctrl.validate()?;
+        self.integ.validate()?;
+        Gait::new(self.nominal.w, self.nominal.quarter_length)?;
+        if !(1..=100_000).contains(&self.decision_steps) {
+            return Err(SimError::InvalidParam {
+                name: "decision_steps",
+                value: self.decision_steps.to_string(),
+                allowed: "[1, 100000]".into(),
+            });
+        }
+        check_range("w_min", self.w_range[0], 0.05, Gait::W_MAX)?;
+        check_range("w_max", self.w_range[1], self.w_range[0], Gait::W_MAX)?;
+        check_range("L_min", self.l_range[0], Gait::L_MIN, 50.0)?;
+        check_range("L_max", self.l_range[1], self.l_range[0], 50.0)?;
+        let w = &self.weights;
+        for (name, v) in [
+            ("reward_progress_weight", w.progress),
+            ("reward_contact_weight", w.contact),
+            ("reward_axis_weight", w.axis),
+            ("reward_path_weight", w.path),
+            ("reward_energy_weight", w.energy),
+            ("reward_success_weight", w.success),
+        ] {
+            check_range(name, v, 0.0, 1e6)?;
+        }
+        Ok(())
+    }
+
+    /// Simulated seconds per env step.
+    pub fn step_duration(&self) -> f64 {
+        self.decision_steps as f64 * self.integ.dt
+    }
+
+    /// Map a normalised action in [-1, 1]^3 (clipped) to (gait, switch fraction or None).
+    pub fn decode_action(&self, action: [f64; 3]) -> (Gait, Option<f64>) {
+        let a = action.map(|x| x.clamp(-1.0, 1.0));
+        let lerp = |r: [f64; 2], x: f64| r[0] + 0.5 * (x + 1.0) * (r[1] - r[0]);
+        let gait = Gait { w: lerp(self.w_range, a[0]), quarter_length: lerp(self.l_range, a[1]) };
+        (gait, (a[2] > 0.0).then_some(a[2]))
+    }
+
+    /// The action that switches to `gait` at fraction `at` of the interval (None: no switch).
+    pub fn encode_action(&self, gait: Gait, at: Option<f64>) -> [f64; 3] {
+        let inv = |r: [f64; 2], x: f64| if r[1] > r[0] { 2.0 * (x - r[0]) / (r[1] - r[0]) - 1.0 } else { 0.0 };
+        [inv(self.w_range, gait.w), inv(self.l_range, gait.quarter_length), at.map_or(-1.0, |f| f.max(1e-6))]
+    }
+}
+
+/// Reward terms and events of one env step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepInfo {
+    pub reward_progress: f64,
+    pub reward_contact: f64,
+    pub reward_axis: f64,
+    pub reward_path: f64,
+    pub reward_energy: f64,
+    pub reward_success: f64,
+    /// Any contact during the step; split by kind.
+    pub contact: bool,
+    pub obstacle_contact: bool,
+    pub wall_contact: bool,
+    /// Smallest clearance during the step, m.
+    pub min_clearance: f64,
+    /// A switch was requested this step / was deferred to a feasible point.
+    pub switch_requested: bool,
+    pub switch_deferred: bool,
+    pub is_success: bool,
+    pub numerical_failure: bool,
+    pub terminated: bool,
+}
+
+impl StepInfo {
+    pub fn reward(&self) -> f64 {
+        self.reward_progress
+            + self.reward_contact
+            + self.reward_axis
+            + self.reward_path
+            + self.reward_energy
+            + self.reward_success
+    }
+}
+
+/// Totals of the episode so far.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct EpisodeStats {
+    pub steps: u64,
+    pub switches: u64,
+    pub contact_steps: u64,
+    /// Smallest clearance of the episode, m.
+    pub min_clearance: f64,
+    /// Joint work sum |u phidot| dt, J.
+    pub energy: f64,
+    /// Largest |axis offset| of the trace, m.
+    pub max_axis_offset: f64,
+    /// Integral of |axis offset| over trace length, m^2.
+    pub axis_offset_integral: f64,
+    /// Extra path beyond the nominal gait's, m.
+    pub extra_path: f64,
+    /// Head progress along +y, m.
+    pub progress: f64,
+    pub success: bool,
+    pub numerical_failure: bool,
+    pub error: Option<SimError>,
+}
+
+/// One environment: a scenario and the robot in it.
+#[derive(Debug, Clone)]
+pub struct Env {
+    cfg: EnvConfig,
+    scenario: Scenario,
+    sim: Simulator,
+    points: Vec<[f64; 2]>,
+    /// J_0(w0) of the nominal gait: forward progress per metre of trace.
+    nominal_j0: f64,
+    /// Extra path per metre of trace for the gait in force: max(0, 1 - J0(w)/J0(w0)).
+    path_rate: f64,
+    last_clearance: Clearance,
+    stats: EpisodeStats,
+    done: bool,
+}
+
+impl Env {
+    /// A new environment in `scenario`, with the head at y = 0 on the course line's trace axis and
+    /// gait phase `phase` at the head.
+    pub fn new(cfg: EnvConfig, scenario: Scenario, phase: f64) -> SimResult<Self> {
+        cfg.validate()?;
+        let sim = start(&cfg, phase)?;
+        let mut env = Self {
+            points: vec![[0.0; 2]; cfg.robot.n + 1],
+            nominal_j0: bessel_j(cfg.nominal.w)[0],
+            path_rate: 0.0,
+            cfg,
+            scenario,
+            sim,
+            last_clearance: Clearance { min: CLEARANCE_HORIZON, obstacle_contact: false, wall_contact: false },
+            stats: EpisodeStats::default(),
+            done: false,
+        };
+        env.reset(None, phase)?;
+        Ok(env)
+    }
+
+    /// Start a new episode (optionally in a new scenario). On error nothing changes.
+    pub fn reset(&mut self, scenario: Option<Scenario>, phase: f64) -> SimResult<()> {
+        let sim = start(&self.cfg, phase)?;
+        self.sim = sim;
+        if let Some(s) = scenario {
+            self.scenario = s;
+        }
+        self.path_rate = 0.0;
+        self.done = false;
+        self.sim.body_points_into(&mut self.points);
+        self.last_clearance = self.measure();
+        self.stats = EpisodeStats { min_clearance: self.last_clearance.min, ..EpisodeStats::default() };
+        Ok(())
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+    pub fn sim(&self) -> &Simulator {
+        &self.sim
+    }
+    pub fn stats(&self) -> &EpisodeStats {
+        &self.stats
+    }
+    pub fn body_points(&self) -> &[[f64; 2]] {
+        &self.points
+    }
+    pub fn clearance(&self) -> Clearance {
+        self.last_clearance
+    }
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    fn measure(&self) -> Clearance {
+        clearance(&self.points, self.cfg.robot.half_width, &self.scenario, CLEARANCE_HORIZON)
+    }
+
+    /// The y the tail must pass for success: the far edge of the last obstacle.
+    pub fn finish_line(&self) -> f64 {
+        self.scenario
+            .obstacles
+            .iter()
+            .map(|o| o.center[1] + o.half_extents()[1])
+            .fold(f64::NEG_INFINITY, f64::max)
+            + self.cfg.robot.half_width
+    }
+
+    fn tail_y(&self) -> f64 {
+        self.points.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)
+    }
+
+    /// Offset of the current trace's axis from the course line x = 0, m.
+    pub fn axis_offset(&self) -> f64 {
+        self.sim.trace().last().axis_x
+    }
+
+    /// One decision: apply `action`, then integrate `decision_steps` RK4 steps.
+    pub fn step(&mut self, action: [f64; 3]) -> SimResult<StepInfo> {
+        if action.iter().any(|a| !a.is_finite()) {
+            return Err(SimError::InvalidParam {
+                name: "action",
+                value: format!("{action:?}"),
+                allowed: "finite values (clipped to [-1, 1])".into(),
+            });
+        }
+        let mut info = StepInfo { min_clearance: self.last_clearance.min, ..StepInfo::default() };
+        if self.done {
+            info.terminated = true;
+            return Ok(info);
+        }
+        let (gait, at) = self.cfg.decode_action(action);
+        if let Some(fraction) = at {
+            let current = self.sim.gait().gait();
+            let same = (current.w - gait.w).abs() < 1e-9 && (current.quarter_length - gait.quarter_length).abs() < 1e-9;
+            if !same {
+                let at_eta = self.sim.eta() + fraction * self.cfg.ctrl.speed * self.cfg.step_duration();
+                let scheduled = self.sim.request_switch(gait, at_eta, SwitchRule::Continuous, Infeasible::Defer)?;
+                info.switch_requested = true;
+                info.switch_deferred = scheduled.eta > at_eta + 1e-12;
+            }
+        }
+        let w = self.cfg.weights;
+        let (y0, work0) = (self.sim.head()[1], self.sim.work()[1]);
+        let mut segments = self.sim.trace().segments().len();
+        for _ in 0..self.cfg.decision_steps {
+            let eta0 = self.sim.eta();
+            if let Err(e) = self.sim.step() {
+                info.numerical_failure = true;
+                self.stats.numerical_failure = true;
+                self.stats.error = Some(e);
+                break;
+            }
+            let d_eta = self.sim.eta() - eta0;
+            let offset = self.axis_offset().abs();
+            self.stats.axis_offset_integral += offset * d_eta;
+            self.stats.max_axis_offset = self.stats.max_axis_offset.max(offset);
+            info.reward_axis -= w.axis * offset * d_eta;
+            let extra = self.path_rate * d_eta;
+            self.stats.extra_path += extra;
+            info.reward_path -= w.path * extra;
+            if self.sim.trace().segments().len() != segments {
+                segments = self.sim.trace().segments().len();
+                self.stats.switches += 1;
+                let j0 = bessel_j(self.sim.gait().w)[0];
+                self.path_rate = (1.0 - j0 / self.nominal_j0).max(0.0);
+            }
+            self.sim.body_points_into(&mut self.points);
+            let c = self.measure();
+            info.min_clearance = info.min_clearance.min(c.min);
+            info.obstacle_contact |= c.obstacle_contact;
+            info.wall_contact |= c.wall_contact;
+            self.last_clearance = c;
+            if c.contact() && self.cfg.terminate_on_contact {
+                break;
+            }
+        }
+        info.contact = info.obstacle_contact || info.wall_contact;
+        let progress = self.sim.head()[1] - y0;
+        let work = self.sim.work()[1] - work0;
+        info.reward_progress = w.progress * progress;
+        info.reward_energy = -w.energy * work;
+        if info.contact {
+            info.reward_contact = -w.contact;
+            self.stats.contact_steps += 1;
+        }
+        info.is_success = !info.contact && !info.numerical_failure && self.tail_y() > self.finish_line();
+        if info.is_success {
+            info.reward_success = w.success;
+        }
+        info.terminated =
+            info.is_success || info.numerical_failure || (info.contact && self.cfg.terminate_on_contact);
+        let s = &mut self.stats;
+        s.steps += 1;
+        s.progress += progress;
+        s.energy += work;
+        s.min_clearance = s.min_clearance.min(info.min_clearance);
+        s.success |= info.is_success;
+        self.done = info.terminated;
+        Ok(info)
+    }
+
+    /// Write the observation (see [`observation_layout`]) into `out`, clipped to its bounds.
+    pub fn observe(&self, out: &mut [f32]) {
+        let mut o = [0.0f64; OBS_DIM];
+        let sim = &self.sim;
+        let gait = sim.gait();
+        let eta = sim.eta();
+        let head = sim.head();
+        let phase = gait.k * eta + gait.psi;
+        o[0] = phase.sin();
+        o[1] = phase.cos();
+        o[2] = gait.w;
+        o[3] = gait.gait().quarter_length;
+        o[4] = self.axis_offset();
+        o[5] = self.nominal_axis_if_resumed();
+        o[6] = head[0];
+        o[7] = self.last_clearance.min;
+        let r = self.cfg.robot.half_width;
+        let (lo, hi) = self.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[0]), hi.max(p[0])));
+        let (left, right) = match self.scenario.corridor_half_width {
+            Some(half) => (lo + half - r, half - hi - r),
+            None => (CLEARANCE_HORIZON, CLEARANCE_HORIZON),
+        };
+        o[8] = left;
+        o[9] = right;
+        o[10] = sim.pending_switch().is_some() as u8 as f64;
+        let tail_y = self.tail_y();
+        let upcoming = self
+            .scenario
+            .obstacles
+            .iter()
+            .filter(|ob| ob.center[1] + ob.half_extents()[1] + r >= tail_y)
+            .take(OBSTACLE_SLOTS);
+        let j0 = bessel_j(gait.w)[0];
+        for (slot, ob) in upcoming.enumerate() {
+            let base = BASE_LEN + slot * SLOT_LEN;
+            let [hw, hd] = ob.half_extents();
+            let trace_dx = |y: f64| {
+                let guess = eta + (y - head[1]) / j0;
+                let e = sim.trace().eta_at_y(y, guess);
+                sim.trace().position(e)[0] - ob.center[0]
+            };
+            o[base] = 1.0;
+            o[base + 1] = ob.center[0] - head[0];
+            o[base + 2] = ob.center[1] - head[1];
+            o[base + 3] = ob.center[1] - tail_y;
+            o[base + 4] = hw;
+            o[base + 5] = hd;
+            o[base + 6] = matches!(ob.shape, Shape::Circle { .. }) as u8 as f64;
+            o[base + 7] = trace_dx(ob.center[1] - hd);
+            o[base + 8] = trace_dx(ob.center[1]);
+            o[base + 9] = trace_dx(ob.center[1] + hd);
+        }
+        for (i, (value, out)) in o.iter().zip(out.iter_mut()).enumerate() {
+            let (_, lo, hi, _) = *field(i);
+            *out = if value.is_finite() { value.clamp(lo, hi) as f32 } else { 0.0 };
+        }
+    }
+
+    /// Where the axis would lie if the nominal gait were resumed now (continuity-preserving,
+    /// deferred to the first feasible point if needed), relative to the course line.
+    pub fn nominal_axis_if_resumed(&self) -> f64 {
+        let eta = self.sim.gait().next_feasible_point(self.sim.eta(), self.cfg.nominal.w);
+        self.sim.trace().axis_if_switched(eta, self.cfg.nominal).unwrap_or_else(|_| self.axis_offset())
+    }
+}
+
+/// The robot at the start of an episode: head at (x, 0) with x chosen so the trace axis lies on
+/// the course line x = 0.
+fn start(cfg: &EnvConfig, phase: f64) -> SimResult<Simulator> {
+    let mut sim = Simulator::new(cfg.robot, cfg.ctrl, cfg.integ, cfg.nominal, phase, [0.0, 0.0])?;
+    sim.shift_x(-sim.trace().last().axis_x);
+    Ok(sim)
+}

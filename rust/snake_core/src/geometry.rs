@@ -1,0 +1,277 @@
+//! Obstacles, corridor walls and the body's clearance.
+//!
+//! Every link is a capsule: its centre segment thickened by the body half-width r. An obstacle is
+//! an axis-aligned rectangle or a circle; a corridor (a pipe or duct, paper Fig. 3-4) is a pair of
+//! walls at x = +-W/2. Clearance is the signed gap between the body surface and the nearest
+//! obstacle or wall; contact is clearance <= 0. Obstacles whose bounding box is farther from the
+//! body's bounding box than the best clearance so far are skipped without exact tests.
+
+use crate::error::{check_range, SimError, SimResult};
+use crate::trace::point_segment;
+
+/// Shape of an obstacle, centred on its position.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Shape {
+    /// Axis-aligned rectangle: `width` across the course (x), `depth` along it (y), m.
+    Rect { width: f64, depth: f64 },
+    /// Circle of `radius`, m.
+    Circle { radius: f64 },
+}
+
+/// One obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    /// Centre, m.
+    pub center: [f64; 2],
+    pub shape: Shape,
+}
+
+impl Obstacle {
+    /// Half extents of the bounding box, m.
+    pub fn half_extents(&self) -> [f64; 2] {
+        match self.shape {
+            Shape::Rect { width, depth } => [0.5 * width, 0.5 * depth],
+            Shape::Circle { radius } => [radius, radius],
+        }
+    }
+
+    /// Distance from the segment ab to the obstacle (0 if they overlap), m.
+    pub fn segment_distance(&self, a: [f64; 2], b: [f64; 2]) -> f64 {
+        match self.shape {
+            Shape::Circle { radius } => (point_segment(self.center, a, b).0 - radius).max(0.0),
+            Shape::Rect { .. } => segment_box_distance(a, b, self.center, self.half_extents()),
+        }
+    }
+
+    pub fn validate(&self) -> SimResult<()> {
+        check_range("obstacle.x", self.center[0], -1e4, 1e4)?;
+        check_range("obstacle.y", self.center[1], -1e4, 1e4)?;
+        match self.shape {
+            Shape::Rect { width, depth } => {
+                check_range("obstacle.width", width, 1e-3, 100.0)?;
+                check_range("obstacle.depth", depth, 1e-3, 100.0)
+            }
+            Shape::Circle { radius } => check_range("obstacle.radius", radius, 1e-3, 50.0),
+        }
+    }
+}
+
+/// Distance from point p to the box (centre c, half extents h); 0 inside.
+fn point_box_distance(p: [f64; 2], c: [f64; 2], h: [f64; 2]) -> f64 {
+    let dx = ((p[0] - c[0]).abs() - h[0]).max(0.0);
+    let dy = ((p[1] - c[1]).abs() - h[1]).max(0.0);
+    (dx * dx + dy * dy).sqrt()
+}
+
+/// Whether segment ab meets the box (slab clipping, Liang-Barsky).
+fn segment_meets_box(a: [f64; 2], b: [f64; 2], c: [f64; 2], h: [f64; 2]) -> bool {
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for axis in 0..2 {
+        let d = b[axis] - a[axis];
+        let lo = c[axis] - h[axis] - a[axis];
+        let hi = c[axis] + h[axis] - a[axis];
+        if d == 0.0 {
+            if lo > 0.0 || hi < 0.0 {
+                return false;
+            }
+        } else {
+            let (mut ta, mut tb) = (lo / d, hi / d);
+            if ta > tb {
+                std::mem::swap(&mut ta, &mut tb);
+            }
+            t0 = t0.max(ta);
+            t1 = t1.min(tb);
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
+/// Exact distance between segment ab and a box: 0 if they meet, else the smallest of the end
+/// points' distances to the box and the corners' distances to the segment (the nearest pair of
+/// two disjoint convex polygons always includes a vertex of one of them).
+pub fn segment_box_distance(a: [f64; 2], b: [f64; 2], c: [f64; 2], h: [f64; 2]) -> f64 {
+    if segment_meets_box(a, b, c, h) {
+        return 0.0;
+    }
+    let mut d = point_box_distance(a, c, h).min(point_box_distance(b, c, h));
+    for (sx, sy) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+        let corner = [c[0] + sx * h[0], c[1] + sy * h[1]];
+        d = d.min(point_segment(corner, a, b).0);
+    }
+    d
+}
+
+/// Walls and obstacles of one scenario, in world coordinates (the course runs along +y on x = 0).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Scenario {
+    /// Half-width W/2 of a corridor with walls at x = +-W/2, m; None: open field.
+    pub corridor_half_width: Option<f64>,
+    /// Obstacles, sorted by y on construction.
+    pub obstacles: Vec<Obstacle>,
+}
+
+impl Scenario {
+    pub fn new(corridor_half_width: Option<f64>, mut obstacles: Vec<Obstacle>) -> SimResult<Self> {
+        if let Some(w) = corridor_half_width {
+            check_range("corridor_width", 2.0 * w, 0.2, 1e3)?;
+        }
+        if obstacles.len() > 64 {
+            return Err(SimError::InvalidParam {
+                name: "obstacles",
+                value: format!("{} obstacles", obstacles.len()),
+                allowed: "at most 64".into(),
+            });
+        }
+        for o in &obstacles {
+            o.validate()?;
+        }
+        obstacles.sort_by(|a, b| a.center[1].total_cmp(&b.center[1]));
+        Ok(Self { corridor_half_width, obstacles })
+    }
+}
+
+/// Clearance of the body at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clearance {
+    /// Smallest gap between body surface and any obstacle or wall, m (<= 0: contact).
+    pub min: f64,
+    /// Some link touches an obstacle.
+    pub obstacle_contact: bool,
+    /// Some link touches a wall.
+    pub wall_contact: bool,
+}
+
+impl Clearance {
+    pub fn contact(&self) -> bool {
+        self.obstacle_contact || self.wall_contact
+    }
+}
+
+/// Clearance of the capsule chain through `points` (link i spans points i, i+1) of radius `r`,
+/// looking no farther than `horizon` metres (larger gaps are reported as `horizon`).
+pub fn clearance(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizon: f64) -> Clearance {
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    for p in points {
+        for k in 0..2 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    let mut out = Clearance { min: horizon, obstacle_contact: false, wall_contact: false };
+    if let Some(half) = scenario.corridor_half_width {
+        let gap = (half - hi[0]).min(half + lo[0]) - r;
+        out.wall_contact = gap <= 0.0;
+        out.min = out.min.min(gap);
+    }
+    for o in &scenario.obstacles {
+        let h = o.half_extents();
+        // Bounding-box gap: a lower bound of the exact distance.
+        let gx = ((o.center[0] - h[0]) - hi[0]).max(lo[0] - (o.center[0] + h[0])).max(0.0);
+        let gy = ((o.center[1] - h[1]) - hi[1]).max(lo[1] - (o.center[1] + h[1])).max(0.0);
+        if (gx * gx + gy * gy).sqrt() - r >= out.min {
+            continue;
+        }
+        for pair in points.windows(2) {
+            let gap = o.segment_distance(pair[0], pair[1]) - r;
+            if gap < out.min {
+                out.min = gap;
+            }
+            if gap <= 0.0 {
+                out.obstacle_contact = true;
+            }
+        }
+    }
+    out
+}
+
+/// Per-link contact flags (for drawing): link i touches an obstacle or a wall.
+pub fn link_contacts(points: &[[f64; 2]], r: f64, scenario: &Scenario) -> Vec<bool> {
+    points
+        .windows(2)
+        .map(|pair| {
+            let wall = scenario
+                .corridor_half_width
+                .is_some_and(|half| pair.iter().any(|p| p[0].abs() + r >= half));
+            wall || scenario.obstacles.iter().any(|o| o.segment_distance(pair[0], pair[1]) <= r)
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rect(x: f64, y: f64, w: f64, d: f64) -> Obstacle {
+        Obstacle { center: [x, y], shape: Shape::Rect { width: w, depth: d } }
+    }
+
+    #[test]
+    fn capsule_just_touching_and_just_missing_a_box() {
+        // Horizontal link from (-1, 0) to (1, 0), radius 0.1; box top face at y = -0.1 - eps.
+        let link = [[-1.0, 0.0], [1.0, 0.0]];
+        let scen = |gap: f64| Scenario::new(None, vec![rect(0.0, -0.1 - gap - 0.5, 4.0, 1.0)]).unwrap();
+        let touching = clearance(&link, 0.1, &scen(-1e-9), 5.0);
+        assert!(touching.obstacle_contact && touching.min <= 0.0);
+        let missing = clearance(&link, 0.1, &scen(1e-9), 5.0);
+        assert!(!missing.obstacle_contact);
+        assert!((missing.min - 1e-9).abs() < 1e-12, "{}", missing.min);
+    }
+
+    #[test]
+    fn capsule_against_box_corner_is_euclidean() {
+        // Link end at (0, 0), box corner at (0.3, 0.4): gap 0.5 - r.
+        let link = [[-2.0, 0.0], [0.0, 0.0]];
+        let scen = Scenario::new(None, vec![rect(0.8, 0.9, 1.0, 1.0)]).unwrap();
+        let c = clearance(&link, 0.1, &scen, 5.0);
+        assert!((c.min - 0.4).abs() < 1e-12, "{}", c.min);
+    }
+
+    #[test]
+    fn segment_crossing_a_box_has_zero_distance() {
+        let d = segment_box_distance([-5.0, 0.2], [5.0, -0.2], [0.0, 0.0], [0.1, 0.1]);
+        assert_eq!(d, 0.0);
+    }
+
+    #[test]
+    fn circle_and_wall_contacts() {
+        let link = [[0.0, 0.0], [0.0, 1.0]];
+        let circle = |x: f64| Obstacle { center: [x, 0.5], shape: Shape::Circle { radius: 0.2 } };
+        let near = Scenario::new(None, vec![circle(0.3 - 1e-9)]).unwrap();
+        let far = Scenario::new(None, vec![circle(0.3 + 1e-9)]).unwrap();
+        assert!(clearance(&link, 0.1, &near, 5.0).obstacle_contact);
+        assert!(!clearance(&link, 0.1, &far, 5.0).obstacle_contact);
+        let walls = |half: f64| Scenario::new(Some(half), vec![]).unwrap();
+        let c = clearance(&[[0.45, 0.0], [0.0, 1.0]], 0.1, &walls(0.55 + 1e-9), 5.0);
+        assert!(!c.wall_contact && (c.min - 1e-9).abs() < 1e-12);
+        assert!(clearance(&[[0.45, 0.0], [0.0, 1.0]], 0.1, &walls(0.55 - 1e-9), 5.0).wall_contact);
+        assert!(clearance(&[[-0.45, 0.0], [0.0, 1.0]], 0.1, &walls(0.55 - 1e-9), 5.0).wall_contact);
+    }
+
+    #[test]
+    fn bounding_box_skip_never_changes_the_answer() {
+        // Brute force against the pruned search on a zig-zag body among many boxes.
+        let pts: Vec<[f64; 2]> = (0..11).map(|i| [0.4 * ((i % 2) as f64 - 0.5), i as f64 * 0.9]).collect();
+        let obstacles: Vec<Obstacle> = (0..30)
+            .map(|i| rect((i as f64 * 0.37).sin() * 2.0, i as f64 * 0.4 - 1.0, 0.3, 0.2))
+            .collect();
+        let scen = Scenario::new(Some(3.0), obstacles.clone()).unwrap();
+        let fast = clearance(&pts, 0.1, &scen, 1e9);
+        let brute = obstacles
+            .iter()
+            .flat_map(|o| pts.windows(2).map(move |p| o.segment_distance(p[0], p[1]) - 0.1))
+            .fold(f64::INFINITY, f64::min);
+        let wall = pts.iter().map(|p| 3.0 - p[0].abs() - 0.1).fold(f64::INFINITY, f64::min);
+        assert_eq!(fast.min, brute.min(wall));
+    }
+
+    #[test]
+    fn invalid_obstacles_are_rejected() {
+        let err = Scenario::new(None, vec![rect(0.0, 0.0, -1.0, 1.0)]).unwrap_err();
+        assert!(matches!(err, SimError::InvalidParam { name: "obstacle.width", .. }));
+        let err = Scenario::new(Some(f64::NAN), vec![]).unwrap_err();
+        assert!(matches!(err, SimError::InvalidParam { name: "corridor_width", .. }));
+    }
+}
