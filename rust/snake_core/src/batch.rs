@@ -13,6 +13,8 @@ pub enum Command {
     Step([f64; 3]),
     /// Start a new episode in this scenario with this gait phase (the action is ignored).
     Reset(Scenario, f64),
+    /// Leave the environment as it is; only observe it.
+    Observe,
 }
 
 /// A batch of environments and the pool that steps them.
@@ -76,6 +78,10 @@ impl BatchEnv {
                 Command::Reset(scenario, phase) => {
                     *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
                     env.reset(Some(scenario.clone()), *phase)
+                }
+                Command::Observe => {
+                    *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
+                    Ok(())
                 }
             };
             env.observe(obs);

@@ -242,7 +242,7 @@ fn reduced(s: &Sample) -> Reduced {
     let (wheel_speed, link_rate) = (scratch.wheel_speed.clone(), scratch.link_rate.clone());
     // A step small against the fastest rate in the body keeps the stencil at round-off.
     let rate = link_rate.iter().chain(&[wheel_speed[0] / s.robot.l]).fold(1.0f64, |m, x| m.max(x.abs()));
-    let link_accel = stencil(1e-3 / rate, |h| {
+    let link_accel = stencil(1e-4 / rate, |h| {
         let theta: Vec<f64> = s.theta.iter().zip(&link_rate).map(|(t, w)| t + h * w).collect();
         let nu = [s.nu[0] + h * nudot[0], s.nu[1] + h * nudot[1]];
         evaluate(&s.robot, inertia, &theta, nu, &mut scratch);
@@ -284,5 +284,371 @@ fn reduced_dynamics_match_lagrange_multiplier_formulation() {
     eprintln!("worst relative error: v_i {:.1e}, thetadot_i {:.1e}, nudot {:.1e}, thetaddot_i {:.1e}", worst[0], worst[1], worst[2], worst[3]);
     assert!(worst[0] < 1e-12 && worst[1] < 1e-12, "speeds: {worst:?}");
     assert!(worst[2] < 1e-10, "nudot: {worst:?}");
-    assert!(worst[3] < 1e-9, "link accelerations (stencil-limited): {worst:?}");
+    assert!(worst[3] < 1e-10, "link accelerations (stencil-limited): {worst:?}");
+}
+
+// ------------------------------------------------------------------------------------------
+// 2. No-slip constraint
+// ------------------------------------------------------------------------------------------
+
+/// No-slip constraint (DESIGN.md sections 1 and 6): along a long controlled run with switches
+/// no wheel moves sideways, in its velocity (slip residual) or between steps (lateral
+/// displacement over step length, about the mean heading, is O(dt^2)).
+#[test]
+fn wheels_do_not_slip_sideways() {
+    let mut sim = default_sim();
+    let (mut residual, mut lateral_ratio) = (0.0f64, 0.0f64);
+    let mut prev = (sim.wheel_positions(), sim.theta().to_vec());
+    drive(&mut sim, 60.0, &switch_schedule(), |sim| {
+        residual = residual.max(sim.diagnostics().unwrap().slip_residual);
+        let now = (sim.wheel_positions(), sim.theta().to_vec());
+        for i in 0..now.0.len() {
+            let step = [now.0[i][0] - prev.0[i][0], now.0[i][1] - prev.0[i][1]];
+            let side = dot(step, lateral(0.5 * (now.1[i] + prev.1[i])));
+            lateral_ratio = lateral_ratio.max(side.abs() / dot(step, step).sqrt());
+        }
+        prev = now;
+    });
+    let dt = sim.dt();
+    eprintln!("slip residual {residual:.1e} m/s; lateral/step {lateral_ratio:.1e} = {:.2} dt^2", lateral_ratio / (dt * dt));
+    assert!(residual < 1e-12, "slip residual {residual:e}");
+    assert!(lateral_ratio < 0.1 * dt * dt, "lateral step ratio {lateral_ratio:e}");
+}
+
+// ------------------------------------------------------------------------------------------
+// 3. Energy balance
+// ------------------------------------------------------------------------------------------
+
+/// Run `sim` with `switches` and return the largest energy-balance residual
+/// |KE(t) - KE(0) - (W_in - W_diss)| relative to KE(0) + |W| + W_diss, and the largest |u_i|.
+fn energy_residual(sim: &mut Simulator, seconds: f64, switches: &[(Gait, f64)]) -> (f64, f64) {
+    let ke0 = sim.diagnostics().unwrap().kinetic_energy;
+    let (mut worst, mut torque) = (0.0f64, 0.0f64);
+    drive(sim, seconds, switches, |sim| {
+        let d = sim.diagnostics().unwrap();
+        let [w_in, w_abs, w_diss] = sim.work();
+        worst = worst.max((d.kinetic_energy - ke0 - (w_in - w_diss)).abs() / (ke0 + w_abs + w_diss));
+        torque = d.torque.iter().fold(torque, |m, u| m.max(u.abs()));
+    });
+    (worst, torque)
+}
+
+/// Energy identity (DESIGN.md sections 2 and 6): KE(t) - KE(0) = int sum u_i phidot_i -
+/// int sum (c_t v_i^2 + c_r thetadot_i^2), over a long run and over a switched, torque-limited one.
+#[test]
+fn energy_balance_holds_over_long_runs() {
+    let (plain, _) = energy_residual(&mut default_sim(), 120.0, &[]);
+    let limit = 0.5;
+    let ctrl = ControllerParams { torque_limit: Some(limit), ..ControllerParams::default() };
+    let mut limited = simulator(RobotParams::default(), ctrl, Gait::default());
+    let (switched, torque) = energy_residual(&mut limited, 60.0, &switch_schedule());
+    eprintln!("energy residual: plain {plain:.1e}, switched + limited {switched:.1e} (max |u| {torque})");
+    assert_eq!(torque, limit, "the torque limit was active");
+    assert!(plain < 1e-9, "plain run: {plain:e}");
+    assert!(switched < 1e-9, "switched, torque-limited run: {switched:e}");
+}
+
+// ------------------------------------------------------------------------------------------
+// 4. Linear error dynamics of F1 and F2
+// ------------------------------------------------------------------------------------------
+
+/// (x, x') at time t of x'' + a x' + b x = 0 from (x0, x0'): exp(t A) of the companion matrix
+/// A = [0 1; -b -a] as e^{st} (C(t) I + S(t) (A - s I)), s = -a/2, (A - sI)^2 = (s^2 - b) I.
+fn linear_decay(a: f64, b: f64, x0: f64, xd0: f64, t: f64) -> [f64; 2] {
+    let s = -0.5 * a;
+    let disc = s * s - b;
+    let q = disc.abs().sqrt();
+    let (c, sc) = match disc.partial_cmp(&0.0) {
+        Some(std::cmp::Ordering::Greater) => ((q * t).cosh(), (q * t).sinh() / q),
+        Some(std::cmp::Ordering::Less) => ((q * t).cos(), (q * t).sin() / q),
+        _ => (1.0, t),
+    };
+    let e = (s * t).exp();
+    [e * (c * x0 + sc * (0.5 * a * x0 + xd0)), e * (c * xd0 - sc * (b * x0 + 0.5 * a * xd0))]
+}
+
+/// The controller's constraint values (t, F1, F1', F2, F2') and largest |u_i| after each step.
+struct Record {
+    t: f64,
+    f: [f64; 4],
+    torque: f64,
+}
+
+fn record(sim: &mut Simulator, seconds: f64) -> Vec<Record> {
+    let mut out = Vec::new();
+    for _ in 0..=steps(seconds) {
+        let d = sim.diagnostics().unwrap();
+        let c = d.control;
+        let torque = d.torque.iter().fold(0.0f64, |m, u| m.max(u.abs()));
+        out.push(Record { t: sim.time(), f: [c.f1, c.f1_rate, c.f2, c.f2_rate], torque });
+        sim.step().unwrap();
+    }
+    out
+}
+
+/// Largest deviation of (F1, F1') and of (F2, F2') in `records` from the solutions of
+/// F1'' + alpha F1' + beta F1 = 0 and F2'' + vartheta F2' + xi F2 = 0 started at the first record.
+fn error_dynamics_deviation(ctrl: &ControllerParams, records: &[Record]) -> [f64; 2] {
+    let r0 = &records[0];
+    records.iter().fold([0.0f64; 2], |worst, r| {
+        let t = r.t - r0.t;
+        let f1 = linear_decay(ctrl.alpha, ctrl.beta, r0.f[0], r0.f[1], t);
+        let f2 = linear_decay(ctrl.vartheta, ctrl.xi, r0.f[2], r0.f[3], t);
+        [
+            worst[0].max((r.f[0] - f1[0]).abs()).max((r.f[1] - f1[1]).abs()),
+            worst[1].max((r.f[2] - f2[0]).abs()).max((r.f[3] - f2[1]).abs()),
+        ]
+    })
+}
+
+/// Gains with critically damped, overdamped and underdamped error dynamics.
+fn gain_sets() -> [ControllerParams; 3] {
+    let with = |alpha, beta, vartheta, xi| ControllerParams { alpha, beta, vartheta, xi, ..ControllerParams::default() };
+    [with(4.0, 4.0, 2.0, 1.0), with(5.0, 4.0, 3.0, 2.0), with(2.0, 10.0, 1.0, 3.0)]
+}
+
+/// Zeroing controller (DESIGN.md sections 3 and 6): from the steady start F1 = F2 = 0 and they
+/// stay zero, with their rates, along a 30 s run.
+#[test]
+fn constraints_stay_zero_from_the_steady_start() {
+    let mut sim = default_sim();
+    let worst = record(&mut sim, 30.0).iter().fold(0.0f64, |m, r| r.f.iter().fold(m, |m, x| m.max(x.abs())));
+    eprintln!("largest |F1|, |F1'|, |F2|, |F2'|: {worst:.1e}");
+    assert!(worst < 1e-10, "{worst:e}");
+}
+
+/// Zeroing controller (DESIGN.md sections 3 and 6, paper eq. 7): after a naive switch makes F1
+/// jump, F1 follows F1'' + alpha F1' + beta F1 = 0 exactly and F2 stays zero, for three gain sets.
+#[test]
+fn f1_follows_its_error_dynamics_after_a_naive_switch() {
+    for ctrl in gain_sets() {
+        let mut sim = simulator(RobotParams::default(), ctrl, Gait::default());
+        sim.run_for(6.0).unwrap();
+        sim.request_switch(gait(0.6, 2.0), sim.eta(), SwitchRule::Naive, Infeasible::Reject).unwrap();
+        let records = record(&mut sim, 10.0);
+        let [f1, f2] = error_dynamics_deviation(&ctrl, &records);
+        let jump = records[0].f[0];
+        eprintln!("gains {:?}: F1(0) = {jump:.3}, deviation F1 {f1:.1e}, F2 {f2:.1e}", [ctrl.alpha, ctrl.beta, ctrl.vartheta, ctrl.xi]);
+        assert!(jump.abs() > 0.05, "the naive switch made F1 jump: {jump}");
+        assert!(f1 < 1e-8, "F1 deviation {f1:e}");
+        assert!(f2 < 1e-10 && records[0].f[2].abs() < 1e-10, "F2 deviation {f2:e}");
+    }
+}
+
+/// Zeroing controller (DESIGN.md sections 3 and 6, paper eq. 6 in tracking form): a torque limit
+/// saturated by a naive switch pushes F2 off zero; once no torque saturates any more, F1 and F2
+/// both follow their linear error dynamics exactly.
+#[test]
+fn f1_and_f2_follow_their_error_dynamics_after_torque_saturation() {
+    for ctrl in gain_sets() {
+        let limit = 1.0;
+        let ctrl = ControllerParams { torque_limit: Some(limit), ..ctrl };
+        let mut sim = simulator(RobotParams::default(), ctrl, Gait::default());
+        sim.run_for(6.0).unwrap();
+        sim.request_switch(gait(0.6, 2.0), sim.eta(), SwitchRule::Naive, Infeasible::Reject).unwrap();
+        let records = record(&mut sim, 25.0);
+        let last_saturated = records.iter().rposition(|r| r.torque >= limit).expect("saturated");
+        // A few steps of margin so that no RK4 stage of the compared steps saturated either.
+        let free = &records[last_saturated + 5..];
+        let [f1, f2] = error_dynamics_deviation(&ctrl, free);
+        let (f1_0, f2_0) = (free[0].f[0].hypot(free[0].f[1]), free[0].f[2].hypot(free[0].f[3]));
+        eprintln!(
+            "gains {:?}: saturated until {:.2} s; |F1, F1'| = {f1_0:.1e}, |F2, F2'| = {f2_0:.1e}; deviation F1 {f1:.1e}, F2 {f2:.1e}",
+            [ctrl.alpha, ctrl.beta, ctrl.vartheta, ctrl.xi],
+            free[0].t
+        );
+        assert!(free.last().unwrap().t - free[0].t > 5.0, "long enough unsaturated window");
+        assert!(f2_0 > 1e-3, "saturation moved F2 off zero: {f2_0:e}");
+        assert!(f1 < 1e-8 && f2 < 1e-8, "deviation F1 {f1:e}, F2 {f2:e}");
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// 5. Switching the control constraint
+// ------------------------------------------------------------------------------------------
+
+/// Request a switch now and run `seconds` past it; returns the largest and the final distance
+/// of the head (wheel 1) from the designed trace after the switch point.
+fn head_offset_after_switch(sim: &mut Simulator, g: Gait, at_eta: f64, rule: SwitchRule, seconds: f64) -> [f64; 2] {
+    let eta_sw = sim.request_switch(g, at_eta, rule, Infeasible::Defer).unwrap().eta;
+    let mut offsets = [0.0f64; 2];
+    for _ in 0..steps(seconds) {
+        sim.step().unwrap();
+        let eta = sim.eta();
+        if eta > eta_sw {
+            let d = sim.trace().distance(sim.head(), eta - 1.0, eta + 1.0);
+            offsets = [offsets[0].max(d), d];
+        }
+    }
+    offsets
+}
+
+/// Paper Figs. 7 and 9 (DESIGN.md section 4): a continuous switch where theta_d' also matches (same
+/// amplitude, at the crest) keeps F1 = 0 and the head on the designed trace to round-off, while the
+/// naive switch to the same gait sends the head onto an offset trace more than 0.1 m away.
+#[test]
+fn continuous_switch_keeps_the_head_on_the_trace_and_naive_switch_strays() {
+    let (new_gait, crest) = (gait(FRAC_PI_4, 1.5), Gait::default().quarter_length);
+    let [continuous, _] = head_offset_after_switch(&mut default_sim(), new_gait, crest, SwitchRule::Continuous, 30.0);
+    let [naive_max, naive_end] = head_offset_after_switch(&mut default_sim(), new_gait, crest, SwitchRule::Naive, 30.0);
+    eprintln!("head offset: continuous {continuous:.1e} m, naive {naive_max:.3} m (settles at {naive_end:.3} m)");
+    assert!(continuous < 1e-9, "continuous: {continuous:e}");
+    assert!(naive_end > 0.1, "naive: {naive_end}");
+}
+
+/// DESIGN.md section 4 at the simulator level: a generic continuous switch keeps theta_d and the
+/// sign of its slope; the jump of the slope theta_d' alone moves the head, by the first-order
+/// transient of F1'' + alpha F1' + beta F1 = 0 with F1'(0) = -l V jump(theta_d'), not more;
+/// the naive switch at the same point strays an order of magnitude further.
+#[test]
+fn generic_continuous_switch_moves_the_head_only_by_the_slope_transient() {
+    let (new_gait, at_eta) = (gait(0.6, 1.5), 5.0);
+    let mut sim = default_sim();
+    let [_, continuous] = head_offset_after_switch(&mut sim, new_gait, at_eta, SwitchRule::Continuous, 30.0);
+    let segments = sim.trace().segments();
+    let (old, new) = (segments[0].gait, segments[1].gait);
+    let eta_sw = segments[1].eta_start;
+    let (before, after) = (old.angle_derivs(eta_sw), new.angle_derivs(eta_sw));
+    assert!((eta_sw - at_eta).abs() < 1e-9, "switch point {eta_sw}");
+    assert!((before.0 - after.0).abs() < 1e-12, "theta_d continuous: {before:?} {after:?}");
+    assert_eq!(before.1 >= 0.0, after.1 >= 0.0, "slope sign kept");
+    // First order: the head's heading error e = F1 / l displaces it along the trace normal.
+    let ctrl = ControllerParams::default();
+    let (v, h) = (ctrl.speed, 1e-3);
+    let predicted = (0..steps(30.0) * 5).fold([0.0; 2], |acc, k| {
+        let t = k as f64 * h;
+        let e = linear_decay(ctrl.alpha, ctrl.beta, 0.0, -v * (after.1 - before.1), t)[0];
+        let normal = lateral(new.angle(eta_sw + v * t));
+        [acc[0] + e * normal[0] * v * h, acc[1] + e * normal[1] * v * h]
+    });
+    let predicted = predicted[0].hypot(predicted[1]);
+    let [_, naive] = head_offset_after_switch(&mut default_sim(), new_gait, at_eta, SwitchRule::Naive, 30.0);
+    eprintln!("settled head offset: continuous {continuous:.3e} m (first-order prediction {predicted:.3e} m), naive {naive:.3} m");
+    assert!((continuous - predicted).abs() < 0.02 * predicted, "{continuous} vs {predicted}");
+    assert!(continuous < 1e-2 && naive > 0.1, "continuous {continuous}, naive {naive}");
+}
+
+/// DESIGN.md section 4, feasibility |theta_sw| <= w_b: at the crest of the default gait a
+/// continuous switch to w_b = 0.3 is infeasible. Reject fails with InfeasibleSwitch and changes
+/// nothing (a pending switch stays); Defer moves it to where |theta_d,old| falls to w_b.
+#[test]
+fn infeasible_continuous_switch_is_rejected_or_deferred() {
+    let mut sim = default_sim();
+    let (small, crest) = (gait(0.3, 2.0), Gait::default().quarter_length);
+    let pending = sim.request_switch(gait(0.9, 2.0), 1.0, SwitchRule::Continuous, Infeasible::Reject).unwrap();
+    sim.run_for(1.0).unwrap();
+    let before = (sim.state().to_vec(), sim.time(), sim.trace().clone());
+    let err = sim.request_switch(small, crest, SwitchRule::Continuous, Infeasible::Reject).unwrap_err();
+    match err {
+        SimError::InfeasibleSwitch { eta_sw, theta_sw_abs, w_b } => {
+            assert_eq!((eta_sw, w_b), (crest, 0.3));
+            assert!((theta_sw_abs - FRAC_PI_4).abs() < 1e-12, "{theta_sw_abs}");
+        }
+        other => panic!("expected InfeasibleSwitch, got {other:?}"),
+    }
+    assert!(!err.is_numerical());
+    assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone()), before);
+    assert_eq!(sim.pending_switch(), Some(pending));
+
+    let mut sim = default_sim();
+    let old = sim.gait();
+    let deferred = sim.request_switch(small, crest, SwitchRule::Continuous, Infeasible::Defer).unwrap();
+    let (theta, slope, _) = old.angle_derivs(deferred.eta);
+    assert!(deferred.eta > crest && deferred.eta < crest + Gait::default().quarter_length, "{}", deferred.eta);
+    assert!((theta.abs() - 0.3).abs() < 1e-12 && theta * slope < 0.0, "|theta_d| falls to w_b there");
+    while sim.pending_switch().is_some() {
+        sim.step().unwrap();
+    }
+    let fired = sim.trace().segments()[1];
+    let new_angle = fired.gait.angle_derivs(fired.eta_start);
+    eprintln!("deferred switch fired at {:.12} for {:.12}", fired.eta_start, deferred.eta);
+    assert!((fired.eta_start - deferred.eta).abs() < 1e-9);
+    assert!((new_angle.0 - old.angle(fired.eta_start)).abs() < 1e-12 && (new_angle.0.abs() - 0.3).abs() < 1e-9);
+    assert!(new_angle.1.abs() < 1e-4, "the new gait starts at its crest: slope {}", new_angle.1);
+}
+
+// ------------------------------------------------------------------------------------------
+// 6. The trace gap of the following links (paper Fig. 6)
+// ------------------------------------------------------------------------------------------
+
+/// Every wheel's gap to the trace, sampled every 0.05 m of eta_1 over one gait cycle.
+fn gap_series(sim: &mut Simulator) -> Vec<Vec<f64>> {
+    let d_eta = 0.05;
+    let per_sample = (d_eta / (sim.model().ctrl.speed * sim.dt())).round() as u64;
+    let samples = (sim.gait().cycle_length() / d_eta).round() as usize;
+    (0..samples)
+        .map(|_| {
+            sim.run_steps(per_sample).unwrap();
+            sim.trace_gaps()
+        })
+        .collect()
+}
+
+/// Largest gap of every wheel over the series.
+fn max_gaps(series: &[Vec<f64>]) -> Vec<f64> {
+    series.iter().fold(vec![0.0; series[0].len()], |m, g| m.iter().zip(g).map(|(a, b)| a.max(*b)).collect())
+}
+
+/// Paper Fig. 6 (DESIGN.md sections 3 and 6): at w = pi/4, n = 10, 2l = 1 m the steady gap of
+/// wheel i to the trace grows toward the tail, and it is much smaller for 4L = 10 m than for 4L = 5 m.
+#[test]
+fn trace_gap_grows_toward_the_tail_and_shrinks_with_longer_cycles() {
+    let gaps_for = |quarter| max_gaps(&gap_series(&mut simulator(RobotParams::default(), ControllerParams::default(), gait(FRAC_PI_4, quarter))));
+    let (short, long) = (gaps_for(1.25), gaps_for(2.5));
+    let head_half = |g: &[f64]| g[..g.len() / 2].iter().fold(0.0f64, |m, x| m.max(*x));
+    let tail = |g: &[f64]| *g.last().unwrap();
+    eprintln!("max gaps, 4L = 5: {short:.3?}\nmax gaps, 4L = 10: {long:.3?}");
+    for g in [&short, &long] {
+        assert!(g[0] < 1e-8, "the head traces the curve: {}", g[0]);
+        assert!(tail(g) > 2.0 * head_half(g), "tail {} vs head half {}", tail(g), head_half(g));
+    }
+    assert!(tail(&short) > 5.0 * tail(&long), "tail gap 4L = 5: {}, 4L = 10: {}", tail(&short), tail(&long));
+}
+
+/// DESIGN.md section 3: in steady state the gap is kinematic: the same, eta for eta, with other
+/// masses, friction, gains and reference speed.
+#[test]
+fn trace_gap_is_kinematic() {
+    let reference = gap_series(&mut default_sim());
+    let robot = RobotParams { m: 3.0, c_t: 0.5, c_r: 0.2, ..RobotParams::default() };
+    let variants = [
+        (robot, ControllerParams::default()),
+        (RobotParams::default(), ControllerParams { alpha: 7.0, beta: 3.0, vartheta: 1.0, xi: 4.0, ..ControllerParams::default() }),
+        (RobotParams::default(), ControllerParams { speed: 0.25, ..ControllerParams::default() }),
+        (robot, ControllerParams { speed: 1.0, ..ControllerParams::default() }),
+    ];
+    let worst = variants.iter().fold(0.0f64, |worst, &(robot, ctrl)| {
+        let series = gap_series(&mut simulator(robot, ctrl, Gait::default()));
+        eprintln!("{:e}", series.iter().zip(&reference).fold(0.0f64, |m, (a, b)| a.iter().zip(b).fold(m, |m, (x, y)| m.max((x - y).abs()))));
+        for (k, (a, b)) in series.iter().zip(&reference).enumerate().step_by(10) { eprintln!("{k} {:?}", a.iter().zip(b).map(|(x, y)| x - y).collect::<Vec<_>>()); }
+        series.iter().zip(&reference).fold(worst, |m, (a, b)| a.iter().zip(b).fold(m, |m, (x, y)| m.max((x - y).abs())))
+    });
+    eprintln!("largest gap difference across dynamics and speeds: {worst:.1e} m");
+    assert!(worst < 1e-6, "{worst:e}");
+}
+
+// ------------------------------------------------------------------------------------------
+// 7. The singular straight body
+// ------------------------------------------------------------------------------------------
+
+/// Singularity (DESIGN.md section 2): a gait of amplitude 1e-4 leaves the body nearly straight,
+/// B nearly rank 1; stepping fails with SingularInput (a numerical error) instead of producing
+/// huge or NaN torques, and the failing step leaves the state unchanged.
+#[test]
+fn nearly_straight_body_is_a_singular_input() {
+    let mut sim = simulator(RobotParams::default(), ControllerParams::default(), gait(1e-4, 2.5));
+    let before = (sim.state().to_vec(), sim.time(), sim.trace().clone());
+    let err = sim.step().unwrap_err();
+    eprintln!("{err}");
+    assert!(err.is_numerical());
+    match sim.diagnostics() {
+        Err(SimError::SingularInput { sigma_min, threshold, .. }) => {
+            assert!(sigma_min.is_finite() && sigma_min < threshold, "{sigma_min} vs {threshold}");
+        }
+        other => panic!("expected SingularInput, got {other:?}"),
+    }
+    assert!(matches!(err, SimError::SingularInput { .. }));
+    assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone()), before);
+    assert_eq!(sim.run_steps(10), Err(err));
+    assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone()), before);
 }

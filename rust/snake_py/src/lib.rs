@@ -1,1 +1,566 @@
+//! Python binding of `snake_core` (module `snake_avoid._core`). It only converts types, maps the
+//! core's errors to Python exceptions and releases the GIL around simulation work; no physics
+//! lives here.
 
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyArithmeticError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList, PyTuple};
+use snake_core::batch::{BatchEnv as CoreBatch, Command};
+use snake_core::env::{observation_layout, Env as CoreEnv, EnvConfig, StepInfo, OBS_DIM};
+use snake_core::geometry::{Obstacle, Scenario, Shape};
+use snake_core::render::render_rgb;
+use snake_core::{
+    ControllerParams, Gait, Infeasible, IntegrationParams, RobotParams, SimError, Simulator as CoreSim,
+    SwitchRule,
+};
+
+create_exception!(_core, InvalidParameterError, PyValueError, "A parameter or input outside its allowed range.");
+create_exception!(_core, InfeasibleSwitchError, InvalidParameterError, "A continuous switch to an amplitude below the current desired angle.");
+create_exception!(_core, NumericalError, PyArithmeticError, "The simulation failed numerically (near-singular B or a non-finite state).");
+
+/// The one mapping of core errors to Python exceptions.
+fn to_py(err: SimError) -> PyErr {
+    let msg = err.to_string();
+    match err {
+        SimError::InvalidParam { .. } => InvalidParameterError::new_err(msg),
+        SimError::InfeasibleSwitch { .. } => InfeasibleSwitchError::new_err(msg),
+        SimError::SingularInput { .. } | SimError::NonFinite { .. } => NumericalError::new_err(msg),
+    }
+}
+
+fn invalid(name: &str, value: impl std::fmt::Display, allowed: &str) -> PyErr {
+    InvalidParameterError::new_err(format!("invalid {name} = {value}: allowed {allowed}"))
+}
+
+fn points_array<'py>(py: Python<'py>, pts: &[[f64; 2]]) -> Bound<'py, PyArray2<f64>> {
+    let flat: Vec<f64> = pts.iter().flatten().copied().collect();
+    Array2::from_shape_vec((pts.len(), 2), flat).expect("n x 2").into_pyarray(py)
+}
+
+fn parse_rule(rule: &str) -> PyResult<SwitchRule> {
+    match rule {
+        "continuous" => Ok(SwitchRule::Continuous),
+        "naive" => Ok(SwitchRule::Naive),
+        _ => Err(invalid("rule", rule, "'continuous' or 'naive'")),
+    }
+}
+
+fn parse_infeasible(mode: &str) -> PyResult<Infeasible> {
+    match mode {
+        "defer" => Ok(Infeasible::Defer),
+        "raise" => Ok(Infeasible::Reject),
+        _ => Err(invalid("infeasible", mode, "'defer' or 'raise'")),
+    }
+}
+
+/// The controlled snake robot, without Gymnasium: set the gait, request switches, advance, and
+/// read diagnostics as numpy arrays. Units: m, kg, s, rad.
+#[pyclass(module = "snake_avoid._core")]
+struct Simulator {
+    sim: CoreSim,
+}
+
+#[pymethods]
+impl Simulator {
+    #[new]
+    #[pyo3(signature = (*, n=10, l=0.5, m=1.0, c_t=0.1, c_r=0.01, half_width=0.1, alpha=4.0, beta=4.0,
+        vartheta=2.0, xi=1.0, speed=0.5, torque_limit=None, min_singular_value=1e-3, dt=5e-3,
+        w=std::f64::consts::FRAC_PI_4, L=2.5, phase=0.0, head=(0.0, 0.0)))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn new(
+        n: i64, l: f64, m: f64, c_t: f64, c_r: f64, half_width: f64, alpha: f64, beta: f64,
+        vartheta: f64, xi: f64, speed: f64, torque_limit: Option<f64>, min_singular_value: f64,
+        dt: f64, w: f64, L: f64, phase: f64, head: (f64, f64),
+    ) -> PyResult<Self> {
+        if !(2..=256).contains(&n) {
+            return Err(invalid("n", n, "[2, 256]"));
+        }
+        let robot = RobotParams { n: n as usize, l, m, c_t, c_r, half_width };
+        let ctrl = ControllerParams { alpha, beta, vartheta, xi, speed, torque_limit, min_singular_value };
+        let gait = Gait::new(w, L).map_err(to_py)?;
+        let sim = CoreSim::new(robot, ctrl, IntegrationParams { dt }, gait, phase, [head.0, head.1]).map_err(to_py)?;
+        Ok(Self { sim })
+    }
+
+    /// Switch to gait (w, L) when eta_1 reaches `at_eta` (default: now). `rule` is "continuous"
+    /// (paper eq. 12, corrected) or "naive" (psi = 0); `infeasible` is "defer" (to the first point
+    /// where |theta_d| <= w) or "raise". Returns the arc length at which the switch fires.
+    #[pyo3(signature = (w, L, at_eta=None, rule="continuous", infeasible="defer"))]
+    #[allow(non_snake_case)]
+    fn switch(&mut self, w: f64, L: f64, at_eta: Option<f64>, rule: &str, infeasible: &str) -> PyResult<f64> {
+        let (rule, infeasible) = (parse_rule(rule)?, parse_infeasible(infeasible)?);
+        let gait = Gait::new(w, L).map_err(to_py)?;
+        let at = at_eta.unwrap_or(self.sim.eta());
+        Ok(self.sim.request_switch(gait, at, rule, infeasible).map_err(to_py)?.eta)
+    }
+
+    /// Drop a pending switch.
+    fn cancel_switch(&mut self) {
+        self.sim.cancel_switch();
+    }
+
+    /// Advance `steps` RK4 steps (GIL released). On NumericalError the state is the last good one.
+    #[pyo3(signature = (steps=1))]
+    fn step(&mut self, py: Python<'_>, steps: i64) -> PyResult<()> {
+        if !(0..=1_000_000_000).contains(&steps) {
+            return Err(invalid("steps", steps, "[0, 1e9]"));
+        }
+        let sim = &mut self.sim;
+        py.detach(|| sim.run_steps(steps as u64)).map_err(to_py)
+    }
+
+    /// Advance by `duration` seconds, rounded to whole steps (GIL released).
+    fn run(&mut self, py: Python<'_>, duration: f64) -> PyResult<()> {
+        let sim = &mut self.sim;
+        py.detach(|| sim.run_for(duration)).map_err(to_py)
+    }
+
+    #[getter]
+    fn n(&self) -> usize { self.sim.robot().n }
+    #[getter]
+    fn dt(&self) -> f64 { self.sim.dt() }
+    #[getter]
+    fn time(&self) -> f64 { self.sim.time() }
+    #[getter]
+    fn eta(&self) -> f64 { self.sim.eta() }
+    /// (v, omega): rolling speed of wheel 1 and the head link's angular rate.
+    #[getter]
+    fn nu<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.nu().to_vec().into_pyarray(py) }
+    /// Absolute link angles theta_i, clockwise from +y, head first.
+    #[getter]
+    fn link_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.theta().to_vec().into_pyarray(py) }
+    /// Relative joint angles phi_i = theta_i - theta_{i+1}.
+    #[getter]
+    fn joint_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.theta().windows(2).map(|t| t[0] - t[1]).collect::<Vec<_>>().into_pyarray(py)
+    }
+    /// Wheel positions P_i (n x 2), head first.
+    #[getter]
+    fn wheel_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> { points_array(py, &self.sim.wheel_positions()) }
+    /// Joint positions ((n-1) x 2).
+    #[getter]
+    fn joint_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let pts = self.sim.body_points();
+        points_array(py, &pts[1..pts.len() - 1])
+    }
+    /// Link end points ((n+1) x 2): head tip, joints, tail tip.
+    #[getter]
+    fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> { points_array(py, &self.sim.body_points()) }
+    /// Distance of every wheel to the designed trace (n,), m.
+    #[getter]
+    fn trace_gaps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.trace_gaps().into_pyarray(py) }
+    /// (work in, |work| in, dissipated work) since the start, J.
+    #[getter]
+    fn work<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.work().to_vec().into_pyarray(py) }
+    /// The gait in force: (w, L, psi).
+    #[getter]
+    fn gait(&self) -> (f64, f64, f64) {
+        let g = self.sim.gait();
+        (g.w, g.gait().quarter_length, g.psi)
+    }
+    /// Arc length at which a pending switch fires, or None.
+    #[getter]
+    fn pending_switch(&self) -> Option<f64> { self.sim.pending_switch().map(|p| p.eta) }
+    /// Segments of the designed trace: dicts with eta_start, w, L, psi, x, y (start), axis_x.
+    #[getter]
+    fn segments<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let list = PyList::empty(py);
+        for s in self.sim.trace().segments() {
+            let d = PyDict::new(py);
+            d.set_item("eta_start", s.eta_start)?;
+            d.set_item("w", s.gait.w)?;
+            d.set_item("L", s.gait.gait().quarter_length)?;
+            d.set_item("psi", s.gait.psi)?;
+            d.set_item("x", s.start_xy[0])?;
+            d.set_item("y", s.start_xy[1])?;
+            d.set_item("axis_x", s.axis_x)?;
+            list.append(d)?;
+        }
+        Ok(list)
+    }
+
+    /// (theta_d, d theta_d / d eta, d^2 theta_d / d eta^2) of the designed trace at `eta`.
+    fn theta_d(&self, eta: f64) -> PyResult<(f64, f64, f64)> {
+        if !eta.is_finite() {
+            return Err(invalid("eta", eta, "finite"));
+        }
+        Ok(self.sim.trace().angle_derivs(eta))
+    }
+
+    /// Points of the designed trace's world curve between two arc lengths, every `ds` m (k x 2).
+    #[pyo3(signature = (eta_from, eta_to, ds=0.05))]
+    fn trace_curve<'py>(&self, py: Python<'py>, eta_from: f64, eta_to: f64, ds: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if !(eta_from.is_finite() && eta_to.is_finite() && eta_to > eta_from) {
+            return Err(invalid("eta_to", eta_to, "finite and > eta_from"));
+        }
+        if !(ds >= 1e-4 && (eta_to - eta_from) / ds <= 1e7) {
+            return Err(invalid("ds", ds, "[1e-4, inf) with at most 1e7 points"));
+        }
+        Ok(points_array(py, &self.sim.trace().curve(eta_from, eta_to, ds)))
+    }
+
+    /// Every diagnostic at the current state as a dict of floats and numpy arrays: torques,
+    /// input_power, dissipated_power, kinetic_energy, slip_residual, wheel_speeds, link_rates,
+    /// nudot, f1, f1_rate, f2, f2_rate, sigma_min.
+    fn diagnostics<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = self.sim.diagnostics().map_err(to_py)?;
+        let out = PyDict::new(py);
+        out.set_item("torques", d.torque.into_pyarray(py))?;
+        out.set_item("input_power", d.input_power)?;
+        out.set_item("dissipated_power", d.dissipated_power)?;
+        out.set_item("kinetic_energy", d.kinetic_energy)?;
+        out.set_item("slip_residual", d.slip_residual)?;
+        out.set_item("wheel_speeds", d.wheel_speed.into_pyarray(py))?;
+        out.set_item("link_rates", d.link_rate.into_pyarray(py))?;
+        out.set_item("nudot", d.nudot.to_vec().into_pyarray(py))?;
+        out.set_item("f1", d.control.f1)?;
+        out.set_item("f1_rate", d.control.f1_rate)?;
+        out.set_item("f2", d.control.f2)?;
+        out.set_item("f2_rate", d.control.f2_rate)?;
+        out.set_item("sigma_min", d.control.sigma_min)?;
+        Ok(out)
+    }
+}
+
+/// Build a core scenario from (corridor_width or None, [(kind, x, y, a, b)]): kind "rect" with
+/// a = width, b = depth, or "circle" with a = radius.
+fn scenario_from(corridor_width: Option<f64>, obstacles: Vec<(String, f64, f64, f64, f64)>) -> PyResult<Scenario> {
+    let obstacles = obstacles
+        .into_iter()
+        .map(|(kind, x, y, a, b)| {
+            let shape = match kind.as_str() {
+                "rect" => Ok(Shape::Rect { width: a, depth: b }),
+                "circle" => Ok(Shape::Circle { radius: a }),
+                other => Err(invalid("obstacle.kind", other, "'rect' or 'circle'")),
+            }?;
+            Ok(Obstacle { center: [x, y], shape })
+        })
+        .collect::<PyResult<Vec<_>>>()?;
+    if let Some(w) = corridor_width {
+        if !(w.is_finite() && w > 0.0) {
+            return Err(invalid("corridor_width", w, "(0, 2000]"));
+        }
+    }
+    Scenario::new(corridor_width.map(|w| 0.5 * w), obstacles).map_err(to_py)
+}
+
+/// Read an EnvConfig from a dict of known keys; unknown keys are an error.
+fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
+    let mut c = EnvConfig::default();
+    for (key, value) in cfg.iter() {
+        let key: String = key.extract()?;
+        let f = || -> PyResult<f64> {
+            value.extract::<f64>().map_err(|_| invalid(&key, value.to_string(), "a number"))
+        };
+        match key.as_str() {
+            "n" => {
+                let n: i64 = value.extract().map_err(|_| invalid("n", value.to_string(), "an integer in [2, 256]"))?;
+                if !(2..=256).contains(&n) {
+                    return Err(invalid("n", n, "[2, 256]"));
+                }
+                c.robot.n = n as usize;
+            }
+            "l" => c.robot.l = f()?,
+            "m" => c.robot.m = f()?,
+            "c_t" => c.robot.c_t = f()?,
+            "c_r" => c.robot.c_r = f()?,
+            "half_width" => c.robot.half_width = f()?,
+            "alpha" => c.ctrl.alpha = f()?,
+            "beta" => c.ctrl.beta = f()?,
+            "vartheta" => c.ctrl.vartheta = f()?,
+            "xi" => c.ctrl.xi = f()?,
+            "speed" => c.ctrl.speed = f()?,
+            "torque_limit" => c.ctrl.torque_limit = if value.is_none() { None } else { Some(f()?) },
+            "min_singular_value" => c.ctrl.min_singular_value = f()?,
+            "dt" => c.integ.dt = f()?,
+            "nominal_w" => c.nominal.w = f()?,
+            "nominal_L" => c.nominal.quarter_length = f()?,
+            "decision_steps" => {
+                let s: i64 = value.extract().map_err(|_| invalid("decision_steps", value.to_string(), "an integer"))?;
+                if !(1..=100_000).contains(&s) {
+                    return Err(invalid("decision_steps", s, "[1, 100000]"));
+                }
+                c.decision_steps = s as u32;
+            }
+            "w_min" => c.w_range[0] = f()?,
+            "w_max" => c.w_range[1] = f()?,
+            "L_min" => c.l_range[0] = f()?,
+            "L_max" => c.l_range[1] = f()?,
+            "reward_progress_weight" => c.weights.progress = f()?,
+            "reward_contact_weight" => c.weights.contact = f()?,
+            "reward_axis_weight" => c.weights.axis = f()?,
+            "reward_path_weight" => c.weights.path = f()?,
+            "reward_energy_weight" => c.weights.energy = f()?,
+            "reward_success_weight" => c.weights.success = f()?,
+            "terminate_on_contact" => c.terminate_on_contact = value.extract().map_err(|_| invalid("terminate_on_contact", value.to_string(), "a bool"))?,
+            other => return Err(invalid("config key", other, "a documented SnakeAvoid-v0 argument")),
+        }
+    }
+    c.validate().map_err(to_py)?;
+    Ok(c)
+}
+
+fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    for (k, v) in info_fields(i) {
+        d.set_item(k, v)?;
+    }
+    for (k, v) in info_flags(i) {
+        d.set_item(k, v)?;
+    }
+    Ok(d)
+}
+
+fn info_fields(i: &StepInfo) -> [(&'static str, f64); 7] {
+    [
+        ("reward_progress", i.reward_progress),
+        ("reward_contact", i.reward_contact),
+        ("reward_axis", i.reward_axis),
+        ("reward_path", i.reward_path),
+        ("reward_energy", i.reward_energy),
+        ("reward_success", i.reward_success),
+        ("min_clearance", i.min_clearance),
+    ]
+}
+
+fn info_flags(i: &StepInfo) -> [(&'static str, bool); 8] {
+    [
+        ("contact", i.contact),
+        ("obstacle_contact", i.obstacle_contact),
+        ("wall_contact", i.wall_contact),
+        ("switch_requested", i.switch_requested),
+        ("switch_deferred", i.switch_deferred),
+        ("is_success", i.is_success),
+        ("numerical_failure", i.numerical_failure),
+        ("terminated", i.terminated),
+    ]
+}
+
+fn stats_dict<'py>(py: Python<'py>, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
+    let s = env.stats();
+    let d = PyDict::new(py);
+    d.set_item("steps", s.steps)?;
+    d.set_item("switches", s.switches)?;
+    d.set_item("contact_steps", s.contact_steps)?;
+    d.set_item("min_clearance", s.min_clearance)?;
+    d.set_item("energy", s.energy)?;
+    d.set_item("max_axis_offset", s.max_axis_offset)?;
+    d.set_item("axis_offset_integral", s.axis_offset_integral)?;
+    d.set_item("extra_path", s.extra_path)?;
+    d.set_item("progress", s.progress)?;
+    d.set_item("success", s.success)?;
+    d.set_item("numerical_failure", s.numerical_failure)?;
+    d.set_item("error", s.error.as_ref().map(|e| e.to_string()))?;
+    d.set_item("time", env.sim().time())?;
+    d.set_item("axis_offset", env.axis_offset())?;
+    Ok(d)
+}
+
+type ObstacleTuple = (String, f64, f64, f64, f64);
+
+/// One SnakeAvoid environment in Rust (the Gymnasium class wraps it).
+#[pyclass(module = "snake_avoid._core")]
+struct Env {
+    env: CoreEnv,
+}
+
+#[pymethods]
+impl Env {
+    #[new]
+    fn new(config: &Bound<'_, PyDict>, corridor_width: Option<f64>, obstacles: Vec<ObstacleTuple>, phase: f64) -> PyResult<Self> {
+        let cfg = config_from(config)?;
+        let scenario = scenario_from(corridor_width, obstacles)?;
+        Ok(Self { env: CoreEnv::new(cfg, scenario, phase).map_err(to_py)? })
+    }
+
+    /// Start an episode in a new scenario; returns the observation.
+    fn reset<'py>(&mut self, py: Python<'py>, corridor_width: Option<f64>, obstacles: Vec<ObstacleTuple>, phase: f64) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let scenario = scenario_from(corridor_width, obstacles)?;
+        self.env.reset(Some(scenario), phase).map_err(to_py)?;
+        Ok(self.observation(py))
+    }
+
+    /// One env step (GIL released): (observation, reward, terminated, info).
+    fn step<'py>(&mut self, py: Python<'py>, action: (f64, f64, f64)) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>)> {
+        let env = &mut self.env;
+        let info = py.detach(|| env.step([action.0, action.1, action.2])).map_err(to_py)?;
+        Ok((self.observation(py), info.reward(), info.terminated, info_dict(py, &info)?))
+    }
+
+    fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+        let mut obs = vec![0.0f32; OBS_DIM];
+        self.env.observe(&mut obs);
+        obs.into_pyarray(py)
+    }
+
+    /// Totals of the episode so far.
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> { stats_dict(py, &self.env) }
+
+    /// RGB frame (height x width x 3, uint8) showing `view` metres vertically.
+    #[pyo3(signature = (width=480, height=480, view=14.0))]
+    fn render<'py>(&self, py: Python<'py>, width: u32, height: u32, view: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
+            return Err(invalid("width/height", format!("{width}x{height}"), "[16, 4096] each"));
+        }
+        if !(view.is_finite() && view > 0.5 && view < 1e4) {
+            return Err(invalid("view", view, "(0.5, 1e4)"));
+        }
+        let env = &self.env;
+        let rgb = py.detach(|| render_rgb(env, width, height, view));
+        Ok(numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb).expect("h x w x 3").into_pyarray(py))
+    }
+
+    /// Link end points ((n+1) x 2).
+    #[getter]
+    fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> { points_array(py, self.env.body_points()) }
+    #[getter]
+    fn head(&self) -> (f64, f64) { let h = self.env.sim().head(); (h[0], h[1]) }
+    #[getter]
+    fn eta(&self) -> f64 { self.env.sim().eta() }
+    #[getter]
+    fn time(&self) -> f64 { self.env.sim().time() }
+    #[getter]
+    fn gait(&self) -> (f64, f64, f64) {
+        let g = self.env.sim().gait();
+        (g.w, g.gait().quarter_length, g.psi)
+    }
+    /// The trace's curve from `behind` m behind the head to `ahead` m ahead (k x 2).
+    #[pyo3(signature = (behind=12.0, ahead=6.0, ds=0.05))]
+    fn trace_curve<'py>(&self, py: Python<'py>, behind: f64, ahead: f64, ds: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if !(behind >= 0.0 && ahead >= 0.0 && behind + ahead > 0.0 && ds >= 1e-3 && behind + ahead < 1e5) {
+            return Err(invalid("behind/ahead/ds", format!("{behind}/{ahead}/{ds}"), "behind, ahead >= 0, ds >= 1e-3"));
+        }
+        let eta = self.env.sim().eta();
+        Ok(points_array(py, &self.env.sim().trace().curve(eta - behind, eta + ahead, ds)))
+    }
+    /// Simulated seconds per env step.
+    #[getter]
+    fn dt(&self) -> f64 { self.env.config().step_duration() }
+    /// The action that switches to (w, L) at fraction `at` of the interval (None: no switch).
+    #[allow(non_snake_case)]
+    #[pyo3(signature = (w, L, at=None))]
+    fn encode_action(&self, w: f64, L: f64, at: Option<f64>) -> (f64, f64, f64) {
+        let a = self.env.config().encode_action(Gait { w, quarter_length: L }, at);
+        (a[0], a[1], a[2])
+    }
+    /// The (w, L, switch fraction or None) an action means.
+    fn decode_action(&self, action: (f64, f64, f64)) -> (f64, f64, Option<f64>) {
+        let (g, at) = self.env.config().decode_action([action.0, action.1, action.2]);
+        (g.w, g.quarter_length, at)
+    }
+}
+
+/// N environments stepped together in Rust on `num_threads` threads (GIL released).
+#[pyclass(module = "snake_avoid._core")]
+struct BatchEnv {
+    batch: CoreBatch,
+}
+
+type ResetSpec = (Option<f64>, Vec<ObstacleTuple>, f64);
+
+#[pymethods]
+impl BatchEnv {
+    #[new]
+    fn new(config: &Bound<'_, PyDict>, scenarios: Vec<ResetSpec>, num_threads: usize) -> PyResult<Self> {
+        let cfg = config_from(config)?;
+        let envs = scenarios
+            .into_iter()
+            .map(|(cw, obs, phase)| CoreEnv::new(cfg, scenario_from(cw, obs)?, phase).map_err(to_py))
+            .collect::<PyResult<Vec<_>>>()?;
+        Ok(Self { batch: CoreBatch::new(envs, num_threads).map_err(to_py)? })
+    }
+
+    #[getter]
+    fn num_envs(&self) -> usize { self.batch.len() }
+
+    /// Step every environment: `actions` (N x 3); `resets[i]`, if not None, restarts env i in
+    /// that scenario instead; `active[i]` false leaves env i untouched (observed only). Returns (obs (N x D) float32, rewards (N,), terminated (N,), info)
+    /// with info a dict of arrays.
+    #[allow(clippy::type_complexity)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArray2<'py, f64>,
+        resets: Vec<Option<ResetSpec>>,
+        active: Vec<bool>,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
+        let n = self.batch.len();
+        let a = actions.as_array();
+        if a.shape() != [n, 3] {
+            return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
+        }
+        if resets.len() != n || active.len() != n {
+            return Err(invalid("len(resets), len(active)", format!("{}, {}", resets.len(), active.len()), &n.to_string()));
+        }
+        let mut commands = Vec::with_capacity(n);
+        for (i, r) in resets.into_iter().enumerate() {
+            commands.push(match r {
+                Some((cw, obs, phase)) => Command::Reset(scenario_from(cw, obs)?, phase),
+                None if active[i] => Command::Step([a[[i, 0]], a[[i, 1]], a[[i, 2]]]),
+                None => Command::Observe,
+            });
+        }
+        let mut obs = vec![0.0f32; n * OBS_DIM];
+        let mut infos = vec![StepInfo::default(); n];
+        let batch = &mut self.batch;
+        py.detach(|| batch.step(&commands, &mut obs, &mut infos)).map_err(to_py)?;
+        let info = PyDict::new(py);
+        for k in 0..info_fields(&StepInfo::default()).len() {
+            let name = info_fields(&infos[0])[k].0;
+            let col: Vec<f64> = infos.iter().map(|i| info_fields(i)[k].1).collect();
+            info.set_item(name, col.into_pyarray(py))?;
+        }
+        for k in 0..info_flags(&StepInfo::default()).len() {
+            let name = info_flags(&infos[0])[k].0;
+            let col: Vec<bool> = infos.iter().map(|i| info_flags(i)[k].1).collect();
+            info.set_item(name, col.into_pyarray(py))?;
+        }
+        let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
+        let terminated: Vec<bool> = infos.iter().map(|i| i.terminated).collect();
+        let obs = Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py);
+        Ok((obs, rewards.into_pyarray(py), terminated.into_pyarray(py), info))
+    }
+
+    /// Episode totals of env i.
+    fn stats<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
+        let env = self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))?;
+        stats_dict(py, env)
+    }
+
+    /// RGB frame of env i.
+    #[pyo3(signature = (i, width=480, height=480, view=14.0))]
+    fn render<'py>(&self, py: Python<'py>, i: usize, width: u32, height: u32, view: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
+        let env = self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))?;
+        if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) || !(view > 0.5 && view < 1e4) {
+            return Err(invalid("width/height/view", format!("{width}x{height}/{view}"), "[16, 4096] px, view in (0.5, 1e4) m"));
+        }
+        let rgb = py.detach(|| render_rgb(env, width, height, view));
+        Ok(numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb).expect("h x w x 3").into_pyarray(py))
+    }
+}
+
+/// (name, low, high, unit) of every observation entry.
+#[pyfunction]
+fn observation_fields(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
+    let list = PyList::empty(py);
+    for (name, lo, hi, unit) in observation_layout() {
+        list.append(PyTuple::new(py, [name.into_pyobject(py)?.into_any(), lo.into_pyobject(py)?.into_any(), hi.into_pyobject(py)?.into_any(), unit.into_pyobject(py)?.into_any()])?)?;
+    }
+    Ok(list)
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Simulator>()?;
+    m.add_class::<Env>()?;
+    m.add_class::<BatchEnv>()?;
+    m.add_function(wrap_pyfunction!(observation_fields, m)?)?;
+    m.add("InvalidParameterError", m.py().get_type::<InvalidParameterError>())?;
+    m.add("InfeasibleSwitchError", m.py().get_type::<InfeasibleSwitchError>())?;
+    m.add("NumericalError", m.py().get_type::<NumericalError>())?;
+    m.add("OBS_DIM", OBS_DIM)?;
+    Ok(())
+}

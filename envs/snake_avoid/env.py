@@ -1,0 +1,290 @@
+"""SnakeAvoid-v0: design the serpenoid trace of a wheeled snake robot around obstacles."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from snake_avoid import _core
+from snake_avoid.scenarios import FAMILIES, Scenario, sample
+
+#: Constructor arguments passed to the Rust core, with their defaults (units in the docstring).
+CORE_DEFAULTS: dict[str, Any] = {
+    "n": 10,
+    "l": 0.5,
+    "m": 1.0,
+    "c_t": 0.1,
+    "c_r": 0.01,
+    "half_width": 0.1,
+    "alpha": 4.0,
+    "beta": 4.0,
+    "vartheta": 2.0,
+    "xi": 1.0,
+    "speed": 1.0,
+    "torque_limit": 10.0,
+    "min_singular_value": 1e-3,
+    "dt": 5e-3,
+    "nominal_w": math.pi / 4,
+    "nominal_L": 2.5,
+    "decision_steps": 100,
+    "w_min": 0.35,
+    "w_max": 1.1,
+    "L_min": 1.0,
+    "L_max": 4.0,
+    "reward_progress_weight": 1.0,
+    "reward_contact_weight": 10.0,
+    "reward_axis_weight": 0.2,
+    "reward_path_weight": 2.0,
+    "reward_energy_weight": 0.0,
+    "reward_success_weight": 10.0,
+    "terminate_on_contact": True,
+}
+
+OBSERVATION_FIELDS: list[tuple[str, float, float, str]] = [tuple(f) for f in _core.observation_fields()]  # type: ignore[misc]
+OBS_LOW = np.array([f[1] for f in OBSERVATION_FIELDS], dtype=np.float32)
+OBS_HIGH = np.array([f[2] for f in OBSERVATION_FIELDS], dtype=np.float32)
+ACTION_DIM = 3
+RESET_OPTION_KEYS = ("scenario",)
+
+
+def observation_space() -> spaces.Box:
+    return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+
+
+def action_space() -> spaces.Box:
+    return spaces.Box(-1.0, 1.0, (ACTION_DIM,), dtype=np.float32)
+
+
+def core_config(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """The core's config dict: defaults overridden by `kwargs`; unknown names raise TypeError."""
+    unknown = set(kwargs) - set(CORE_DEFAULTS)
+    if unknown:
+        raise TypeError(f"SnakeAvoid-v0 got unknown arguments {sorted(unknown)}; allowed: {sorted(CORE_DEFAULTS)}")
+    return {**CORE_DEFAULTS, **kwargs}
+
+
+def check_action(action: Any) -> tuple[float, float, float]:
+    """A finite action of shape (3,); values outside [-1, 1] are clipped by the core."""
+    a = np.asarray(action, dtype=np.float64)
+    if a.shape != (ACTION_DIM,):
+        raise ValueError(f"invalid action shape {a.shape}: allowed ({ACTION_DIM},)")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"invalid action = {a.tolist()}: allowed finite values (clipped to [-1, 1])")
+    return float(a[0]), float(a[1]), float(a[2])
+
+
+def check_family(family: str) -> str:
+    if family not in FAMILIES:
+        raise _core.InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
+    return family
+
+
+def episode_info(info: dict[str, Any], stats: dict[str, Any]) -> dict[str, Any]:
+    """The step info with the episode totals that every step reports."""
+    info["switches"] = stats["switches"]
+    info["energy"] = stats["energy"]
+    info["clearance"] = info["min_clearance"]
+    info["episode_min_clearance"] = stats["min_clearance"]
+    info["axis_offset"] = stats["axis_offset"]
+    info["extra_path"] = stats["extra_path"]
+    return info
+
+
+class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
+    r"""
+    ## Description
+    An n-link snake robot with a passive, non-slipping wheel at the middle of every link crawls
+    along +y in a serpenoid gait. Its head is held on the designed trace by the analytic
+    "zeroing" controller of *Obstacle Avoidance of Snake Robot by Switching Control Constraint*,
+    which computes the joint torques; the body follows the head's trace like a train on its track.
+    Ahead lie obstacles, optionally inside a corridor (a pipe or duct). The agent designs the
+    trace: it chooses the post-switch amplitude w and quarter-cycle length L and when to switch.
+    Every switch keeps the desired head angle continuous (paper eq. 12, Case 2, corrected), so the
+    agent re-phases and reshapes the trace to put the obstacle in a bay of the curve.
+
+    ## Action Space
+    `Box(-1, 1, (3,), float32)`; finite values outside [-1, 1] are clipped, non-finite ones raise
+    `ValueError`.
+
+    | Num | Action | Maps to | Default range | Unit |
+    |-----|--------|---------|---------------|------|
+    | 0 | post-switch amplitude | w = w_min + (a+1)/2 (w_max - w_min) | [0.35, 1.1] | rad |
+    | 1 | post-switch quarter-cycle length | L = L_min + (a+1)/2 (L_max - L_min) | [1.0, 4.0] | m |
+    | 2 | switch timing | a <= 0: no switch; a > 0: switch after a fraction a of the interval's trace length | (0, 1] | 1 |
+
+    A switch to the gait already in force is a no-op. A continuous switch needs the current desired
+    angle within the new amplitude (|theta_sw| <= w); otherwise it is **deferred** to the first
+    point where |theta_d| falls to w (at most half a cycle later; `info["switch_deferred"]`). A new
+    request replaces a pending one. `env.unwrapped.encode_action(w, L, at)` gives the action for a
+    gait.
+
+    ## Observation Space
+    `Box(float32)` of 31 entries (`snake_avoid.env.OBSERVATION_FIELDS` lists name, low, high,
+    unit). Slots describe the first two obstacles whose far edge the tail has not passed, nearest
+    first (all zeros if absent). "Trace" is the designed trace continued in the current gait.
+
+    | Index | Meaning | Min | Max | Unit |
+    |-------|---------|-----|-----|------|
+    | 0, 1 | sin, cos of the gait phase k eta + psi at the head | -1 | 1 | 1 |
+    | 2 | current amplitude w | 0 | 1.5 | rad |
+    | 3 | current quarter-cycle length L | 0 | 50 | m |
+    | 4 | trace axis' lateral offset from the course line | -10 | 10 | m |
+    | 5 | the axis if the nominal gait were resumed now | -10 | 10 | m |
+    | 6 | head's lateral position | -10 | 10 | m |
+    | 7 | body clearance (gap to the nearest obstacle or wall) | -1 | 5 | m |
+    | 8, 9 | body gap to the left / right wall (5 without walls) | -1 | 5 | m |
+    | 10 | a switch is pending | 0 | 1 | 1 |
+    | 11 + 10 s | obstacle s present | 0 | 1 | 1 |
+    | 12 + 10 s, 13 + 10 s | obstacle centre minus head position (x, y) | -20 | 20 | m |
+    | 14 + 10 s | obstacle centre y minus tail y | -20 | 20 | m |
+    | 15 + 10 s, 16 + 10 s | half width, half depth (radius for a circle) | 0 | 5 | m |
+    | 17 + 10 s | is a circle | 0 | 1 | 1 |
+    | 18..20 + 10 s | trace x minus obstacle x at the obstacle's near edge, middle, far edge | -10 | 10 | m |
+
+    ## Rewards
+    The reward is the sum of the terms in `info` (`reward_*`), with weights as arguments:
+    - `reward_progress` = `reward_progress_weight` x the head's progress along +y (m);
+    - `reward_contact` = -`reward_contact_weight` in a step with any contact of a link (a capsule
+      of radius `half_width`) with an obstacle or a wall, checked at every RK4 step;
+    - `reward_axis` = -`reward_axis_weight` x |axis offset| (m) x trace length travelled (m);
+    - `reward_path` = -`reward_path_weight` x extra path (m): trace length beyond what the
+      nominal gait needs for the same progress, max(0, 1 - J0(w)/J0(w0)) per metre; never negative,
+      so flattening the gait is not rewarded;
+    - `reward_energy` = -`reward_energy_weight` x joint work sum |u_i phidot_i| dt (J);
+    - `reward_success` = `reward_success_weight` once, when the whole body has passed the last
+      obstacle.
+    Joint torques are limited to `torque_limit` and a near-singular input matrix ends the episode,
+    so crawling nearly straight past everything is not a way out.
+
+    ## Starting State
+    A scenario is drawn from `scenario_family` with the reset seed (see `snake_avoid.scenarios`),
+    or pinned with `reset(options={"scenario": {...}})`. The body lies along the nominal trace
+    (w = pi/4, 4L = 10 m, the paper's Fig. 6b) in its steady gait at the scenario's phase, head
+    wheel at y = 0, axis on the course line, moving at `speed`: F1 = F2 = 0.
+
+    ## Episode End
+    - Termination: success (the whole body is past the last obstacle), contact (if
+      `terminate_on_contact`), or a numerical failure (`info["numerical_failure"]`; the
+      observation and reward stay finite).
+    - Truncation: `max_episode_steps` of the registration (200 steps = 100 s).
+
+    ## Arguments
+    `gymnasium.make("SnakeAvoid-v0", scenario_family="mixed", render_mode=None, **kwargs)` with
+    kwargs among `CORE_DEFAULTS`: robot `n`, `l` (m), `m` (kg), `c_t`, `c_r`, `half_width` (m);
+    controller `alpha`, `beta`, `vartheta`, `xi`, `speed` (m/s), `torque_limit` (N m or None),
+    `min_singular_value`; `dt` (s, RK4 step); `decision_steps` (RK4 steps per env step);
+    `nominal_w` (rad), `nominal_L` (m); action ranges `w_min`, `w_max`, `L_min`, `L_max`; reward
+    weights `reward_*_weight`; `terminate_on_contact`. Bad values raise `InvalidParameterError`
+    (a `ValueError`) naming the argument and its range.
+
+    ## Version History
+    - v0: initial version.
+    """
+
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
+
+    def __init__(self, scenario_family: str = "mixed", render_mode: str | None = None, **kwargs: Any) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise _core.InvalidParameterError(f"invalid render_mode = {render_mode!r}: allowed {self.metadata['render_modes']} or None")
+        self._kwargs = dict(kwargs)
+        self.scenario_family = check_family(scenario_family)
+        self.render_mode = render_mode
+        self._config = core_config(kwargs)
+        self.observation_space = observation_space()
+        self.action_space = action_space()
+        first = sample(self.scenario_family, np.random.default_rng(0))
+        self._core = _core.Env(self._config, *first.core())
+        self.scenario: Scenario = first
+        self._actions: list[tuple[float, float, float]] = []
+        self._window: Any = None
+
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per env step."""
+        return float(self._core.dt)
+
+    @property
+    def core(self) -> Any:
+        """The Rust environment (body points, trace curve, stats)."""
+        return self._core
+
+    def encode_action(self, w: float, L: float, at: float | None = None) -> np.ndarray:
+        """The action that switches to (w, L) after fraction `at` of the interval (None: no switch)."""
+        return np.array(self._core.encode_action(w, L, at), dtype=np.float32)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - set(RESET_OPTION_KEYS)
+        if unknown:
+            raise _core.InvalidParameterError(f"invalid reset options {sorted(unknown)}: allowed {list(RESET_OPTION_KEYS)}")
+        if "scenario" in options:
+            scenario = Scenario.from_dict(options["scenario"])
+        else:
+            scenario = sample(self.scenario_family, self.np_random)
+        obs = self._core.reset(*scenario.core())
+        self.scenario = scenario
+        self._actions = []
+        return obs, {"clearance": float(self._core.stats()["min_clearance"])}
+
+    def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
+        a = check_action(action)
+        obs, reward, terminated, info = self._core.step(a)
+        self._actions.append(a)
+        episode_info(info, self._core.stats())
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(reward), bool(terminated), False, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'.")
+            return None
+        frame = self._core.render()
+        if self.render_mode == "rgb_array":
+            return frame
+        self._show(frame)
+        return None
+
+    def _show(self, frame: np.ndarray) -> None:
+        try:
+            import pygame
+        except ImportError as e:  # pragma: no cover - depends on the machine
+            raise gym.error.DependencyNotInstalled("render_mode='human' needs pygame: pip install pygame") from e
+        if self._window is None:
+            pygame.init()
+            self._window = pygame.display.set_mode(frame.shape[1::-1])
+            pygame.display.set_caption("SnakeAvoid-v0")
+        pygame.event.pump()
+        self._window.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
+        pygame.display.flip()
+
+    def close(self) -> None:
+        if self._window is not None:
+            import pygame
+
+            pygame.display.quit()
+            self._window = None
+
+    # Pickling rebuilds the env and replays the episode's actions: the copy is bit-identical.
+    def __getstate__(self) -> dict[str, Any]:
+        return {
+            "scenario_family": self.scenario_family,
+            "render_mode": self.render_mode,
+            "kwargs": self._kwargs,
+            "scenario": self.scenario.to_dict(),
+            "actions": list(self._actions),
+            "rng_state": self.np_random.bit_generator.state,
+        }
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(state["scenario_family"], state["render_mode"], **state["kwargs"])  # type: ignore[misc]
+        self.reset(options={"scenario": state["scenario"]})
+        self.np_random.bit_generator.state = state["rng_state"]
+        for a in state["actions"]:
+            self._core.step(a)
+        self._actions = list(state["actions"])

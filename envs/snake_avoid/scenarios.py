@@ -1,0 +1,217 @@
+"""Scenarios of SnakeAvoid-v0: where the walls and obstacles are, and the gait phase at the start.
+
+The robot starts with its head wheel at y = 0, the axis of its nominal trace on the course line
+x = 0, and goes along +y. A scenario converts to and from a plain dict (JSON-ready), so
+evaluation sets can be saved and shared::
+
+    {"family": "corridor", "phase": 1.3, "corridor_width": 3.6,
+     "obstacles": [{"shape": "rect", "x": 0.9, "y": 7.5, "width": 0.6, "depth": 0.8},
+                   {"shape": "circle", "x": -0.4, "y": 12.0, "radius": 0.3}]}
+
+Families and the ranges they are drawn from (uniform unless stated):
+
+=========  ==========================================================================
+open       one obstacle in an open field: y in [6, 9] m, x in [-1.4, 1.4] m;
+           a rectangle (p = 0.6; width [0.3, 1.0] m, depth [0.3, 1.2] m) or a circle
+           (radius [0.15, 0.5] m)
+corridor   walls at x = +-W/2, W in [3.4, 4.2] m, and one obstacle as in `open` with
+           x restricted so that it lies inside the corridor
+slalom     three obstacles as in `open`, the first at y in [6, 8] m, then spaced
+           [4.5, 6.5] m apart along y
+mixed      one of the three families above, chosen uniformly
+=========  ==========================================================================
+
+The gait phase at the head is drawn from [0, 2 pi) in every family.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal, Sequence
+
+import numpy as np
+
+from snake_avoid._core import InvalidParameterError
+
+FAMILIES = ("open", "corridor", "slalom", "mixed")
+Family = Literal["open", "corridor", "slalom", "mixed"]
+
+# Ranges of the families (documented in the module docstring).
+OBSTACLE_Y = (6.0, 9.0)
+OBSTACLE_X = (-1.4, 1.4)
+RECT_PROBABILITY = 0.6
+RECT_WIDTH = (0.3, 1.0)
+RECT_DEPTH = (0.3, 1.2)
+CIRCLE_RADIUS = (0.15, 0.5)
+CORRIDOR_WIDTH = (3.4, 4.2)
+SLALOM_COUNT = 3
+SLALOM_FIRST_Y = (6.0, 8.0)
+SLALOM_SPACING = (4.5, 6.5)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """An axis-aligned rectangle (width across the course, depth along it) or a circle, m."""
+
+    shape: Literal["rect", "circle"]
+    x: float
+    y: float
+    width: float = 0.0
+    depth: float = 0.0
+    radius: float = 0.0
+
+    def half_extents(self) -> tuple[float, float]:
+        if self.shape == "rect":
+            return 0.5 * self.width, 0.5 * self.depth
+        return self.radius, self.radius
+
+    def to_dict(self) -> dict[str, Any]:
+        keys = ("shape", "x", "y", "width", "depth") if self.shape == "rect" else ("shape", "x", "y", "radius")
+        return {k: getattr(self, k) for k in keys}
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "Obstacle":
+        if not isinstance(d, dict):
+            raise InvalidParameterError(f"invalid obstacle = {d!r}: allowed a dict")
+        shape = d.get("shape")
+        required = {"rect": ("x", "y", "width", "depth"), "circle": ("x", "y", "radius")}
+        if shape not in required:
+            raise InvalidParameterError(f"invalid obstacle.shape = {shape!r}: allowed 'rect' or 'circle'")
+        allowed = {"shape", *required[shape]}
+        unknown = set(d) - allowed
+        if unknown:
+            raise InvalidParameterError(f"invalid obstacle keys {sorted(unknown)}: allowed {sorted(allowed)}")
+        values = {}
+        for k in required[shape]:
+            if k not in d:
+                raise InvalidParameterError(f"missing obstacle.{k} for a {shape}")
+            v = d[k]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise InvalidParameterError(f"invalid obstacle.{k} = {v!r}: allowed a finite number")
+            values[k] = float(v)
+        return Obstacle(shape=shape, **values)
+
+    def core(self) -> tuple[str, float, float, float, float]:
+        """The tuple the Rust core takes: (kind, x, y, width or radius, depth)."""
+        if self.shape == "rect":
+            return ("rect", self.x, self.y, self.width, self.depth)
+        return ("circle", self.x, self.y, self.radius, 0.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Walls, obstacles and the starting gait phase of one episode."""
+
+    obstacles: tuple[Obstacle, ...]
+    corridor_width: float | None = None
+    phase: float = 0.0
+    family: str = "custom"
+
+    KEYS = ("family", "phase", "corridor_width", "obstacles")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "family": self.family,
+            "phase": self.phase,
+            "corridor_width": self.corridor_width,
+            "obstacles": [o.to_dict() for o in self.obstacles],
+        }
+
+    @staticmethod
+    def from_dict(d: dict[str, Any]) -> "Scenario":
+        """Validate and convert a dict (see the module docstring); raises InvalidParameterError."""
+        if isinstance(d, Scenario):
+            return d
+        if not isinstance(d, dict):
+            raise InvalidParameterError(f"invalid scenario = {d!r}: allowed a dict")
+        unknown = set(d) - set(Scenario.KEYS)
+        if unknown:
+            raise InvalidParameterError(f"invalid scenario keys {sorted(unknown)}: allowed {list(Scenario.KEYS)}")
+        if "obstacles" not in d:
+            raise InvalidParameterError("missing scenario key 'obstacles' (a list of obstacle dicts)")
+        obstacles = d["obstacles"]
+        if not isinstance(obstacles, (list, tuple)) or not 1 <= len(obstacles) <= 64:
+            raise InvalidParameterError(f"invalid scenario.obstacles = {obstacles!r}: allowed a list of 1 to 64 obstacles")
+        width = d.get("corridor_width")
+        if width is not None and (isinstance(width, bool) or not isinstance(width, (int, float)) or not 0.2 <= width <= 2000):
+            raise InvalidParameterError(f"invalid corridor_width = {width!r}: allowed None or [0.2, 2000] m")
+        phase = d.get("phase", 0.0)
+        if isinstance(phase, bool) or not isinstance(phase, (int, float)) or not math.isfinite(phase) or abs(phase) > 1e6:
+            raise InvalidParameterError(f"invalid phase = {phase!r}: allowed a finite number in [-1e6, 1e6] rad")
+        family = d.get("family", "custom")
+        if not isinstance(family, str):
+            raise InvalidParameterError(f"invalid family = {family!r}: allowed a string")
+        return Scenario(
+            obstacles=tuple(Obstacle.from_dict(o) for o in obstacles),
+            corridor_width=None if width is None else float(width),
+            phase=float(phase),
+            family=family,
+        )
+
+    def core(self) -> tuple[float | None, list[tuple[str, float, float, float, float]], float]:
+        return self.corridor_width, [o.core() for o in self.obstacles], self.phase
+
+    def finish_line(self, half_width: float) -> float:
+        """The y the whole body must pass: the last obstacle's far edge plus the body half-width."""
+        return max(o.y + o.half_extents()[1] for o in self.obstacles) + half_width
+
+
+def _obstacle(rng: np.random.Generator, y: float, inside: float | None = None) -> Obstacle:
+    """One obstacle at height y; with `inside` = W/2 it lies wholly within the corridor."""
+    is_rect = rng.random() < RECT_PROBABILITY
+    if is_rect:
+        width, depth = rng.uniform(*RECT_WIDTH), rng.uniform(*RECT_DEPTH)
+        half = 0.5 * width
+    else:
+        radius = rng.uniform(*CIRCLE_RADIUS)
+        half = radius
+    lo, hi = OBSTACLE_X if inside is None else (-inside + half, inside - half)
+    x = float(rng.uniform(lo, hi))
+    if is_rect:
+        return Obstacle("rect", x, float(y), width=float(width), depth=float(depth))
+    return Obstacle("circle", x, float(y), radius=float(radius))
+
+
+def sample(family: str, rng: np.random.Generator) -> Scenario:
+    """Draw a scenario of `family` with `rng` (the env's np_random)."""
+    if family not in FAMILIES:
+        raise InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
+    if family == "mixed":
+        family = FAMILIES[int(rng.integers(0, 3))]
+    phase = float(rng.uniform(0.0, 2.0 * math.pi))
+    width: float | None = None
+    if family == "open":
+        obstacles = [_obstacle(rng, rng.uniform(*OBSTACLE_Y))]
+    elif family == "corridor":
+        width = float(rng.uniform(*CORRIDOR_WIDTH))
+        obstacles = [_obstacle(rng, rng.uniform(*OBSTACLE_Y), inside=0.5 * width)]
+    else:
+        y = rng.uniform(*SLALOM_FIRST_Y)
+        obstacles = []
+        for _ in range(SLALOM_COUNT):
+            obstacles.append(_obstacle(rng, y))
+            y += rng.uniform(*SLALOM_SPACING)
+    return Scenario(obstacles=tuple(obstacles), corridor_width=width, phase=phase, family=family)
+
+
+def draw_set(family: str, count: int, seed: int) -> list[Scenario]:
+    """`count` scenarios of `family` from one seeded generator (an evaluation set)."""
+    rng = np.random.default_rng(seed)
+    return [sample(family, rng) for _ in range(count)]
+
+
+def save(scenarios: Sequence[Scenario], path: str | Path) -> None:
+    Path(path).write_text(json.dumps([s.to_dict() for s in scenarios], indent=1))
+
+
+def load(path: str | Path) -> list[Scenario]:
+    data = json.loads(Path(path).read_text())
+    if not isinstance(data, list):
+        raise InvalidParameterError(f"invalid scenario file {path}: allowed a JSON list of scenario dicts")
+    return [Scenario.from_dict(d) for d in data]
+
+
+__all__ = ["FAMILIES", "Obstacle", "Scenario", "draw_set", "load", "sample", "save"]

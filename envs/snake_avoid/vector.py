@@ -1,0 +1,157 @@
+"""The native batched SnakeAvoid-v0: all sub-environments step in Rust, in parallel (rayon) with
+the GIL released. Sub-environment i draws its scenarios from its own generator seeded with
+seed + i, exactly as N single environments reset with seeds seed, seed + 1, ..., so a vector env
+gives the same trajectories as N single ones."""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from snake_avoid import _core
+from snake_avoid.env import RESET_OPTION_KEYS, action_space, check_family, core_config, observation_space
+from snake_avoid.scenarios import Scenario, sample
+
+AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
+
+
+class SnakeAvoidVectorEnv(VectorEnv):
+    """`gymnasium.make_vec("SnakeAvoid-v0", num_envs=N)`.
+
+    Arguments: those of `SnakeAvoidEnv`, plus `num_envs`, `num_threads` (default: all cores, at
+    most 2 per... the machine's count), `max_episode_steps` (from the registration) and
+    `autoreset_mode`:
+
+    - `AutoresetMode.NEXT_STEP` (default, Gymnasium's): the step after an episode ends resets
+      that sub-env, ignores its action and returns its first observation with reward 0;
+    - `AutoresetMode.SAME_STEP`: the sub-env is reset in the same step; the observation is the
+      new episode's first one and `info["final_obs"]` holds the last one (SB3's convention).
+
+    `info` is a dict of arrays (one entry per sub-env) with the keys of the single env's info.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20, "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        scenario_family: str = "mixed",
+        render_mode: str | None = None,
+        num_threads: int | None = None,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        **kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= 100_000:
+            raise _core.InvalidParameterError(f"invalid num_envs = {num_envs!r}: allowed [1, 100000]")
+        threads = num_threads if num_threads is not None else min(os.cpu_count() or 1, num_envs)
+        if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 256:
+            raise _core.InvalidParameterError(f"invalid num_threads = {threads!r}: allowed [1, 256]")
+        if max_episode_steps is not None and not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
+            raise _core.InvalidParameterError(f"invalid max_episode_steps = {max_episode_steps!r}: allowed None or >= 1")
+        mode = AutoresetMode(autoreset_mode)
+        if mode not in AUTORESET_MODES:
+            raise _core.InvalidParameterError(f"invalid autoreset_mode = {mode}: allowed NEXT_STEP or SAME_STEP")
+        if render_mode not in (None, "rgb_array"):
+            raise _core.InvalidParameterError(f"invalid render_mode = {render_mode!r}: allowed 'rgb_array' or None")
+        self.metadata = {**self.metadata, "autoreset_mode": mode}
+        self.num_envs = num_envs
+        self.num_threads = threads
+        self.render_mode = render_mode
+        self.scenario_family = check_family(scenario_family)
+        self.max_episode_steps = max_episode_steps
+        self._config = core_config(kwargs)
+        self.single_observation_space = observation_space()
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
+        self.scenarios = [sample(self.scenario_family, np.random.default_rng(0)) for _ in range(num_envs)]
+        self._core = _core.BatchEnv(self._config, [s.core() for s in self.scenarios], threads)
+        self._needs_reset = np.zeros(num_envs, dtype=bool)
+        self._steps = np.zeros(num_envs, dtype=np.int64)
+        self._zeros = np.zeros((num_envs, 3))
+
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per env step."""
+        return float(self._config["decision_steps"] * self._config["dt"])
+
+    def _draw(self, i: int) -> Scenario:
+        self.scenarios[i] = sample(self.scenario_family, self._rngs[i])
+        return self.scenarios[i]
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        if isinstance(seed, int) or seed is None:
+            seeds: list[int | None] = [None if seed is None else seed + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise _core.InvalidParameterError(f"invalid len(seed) = {len(seeds)}: allowed {self.num_envs}")
+        for i, s in enumerate(seeds):
+            if s is not None or not hasattr(self, "_seeded"):
+                self._rngs[i], _ = seeding.np_random(s)
+        self._seeded = True
+        options = options or {}
+        unknown = set(options) - {*RESET_OPTION_KEYS, "reset_mask"}
+        if unknown:
+            raise _core.InvalidParameterError(f"invalid reset options {sorted(unknown)}: allowed {[*RESET_OPTION_KEYS, 'reset_mask']}")
+        mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
+        pinned = options.get("scenario")
+        resets = []
+        for i in range(self.num_envs):
+            if not mask[i]:
+                resets.append(None)
+            elif pinned is not None:
+                self.scenarios[i] = Scenario.from_dict(pinned[i] if isinstance(pinned, (list, tuple)) else pinned)
+                resets.append(self.scenarios[i].core())
+            else:
+                resets.append(self._draw(i).core())
+        obs, _, _, info = self._core.step(self._zeros, resets, [False] * self.num_envs)
+        self._steps[mask] = 0
+        self._needs_reset[mask] = False
+        return obs, {"clearance": info["min_clearance"]}
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
+        if a.shape[1] != 3 or not np.all(np.isfinite(a)):
+            raise ValueError(f"invalid actions: allowed finite values of shape ({self.num_envs}, 3)")
+        mode = self.metadata["autoreset_mode"]
+        resets = [self._draw(i).core() if self._needs_reset[i] else None for i in range(self.num_envs)]
+        obs, rewards, terminated, info = self._core.step(a, resets, [True] * self.num_envs)
+        was_reset = self._needs_reset.copy()
+        self._steps = np.where(was_reset, 0, self._steps + 1)
+        truncated = np.zeros(self.num_envs, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = ~was_reset & ~terminated & (self._steps >= self.max_episode_steps)
+        rewards = np.where(was_reset, 0.0, rewards)
+        terminated = terminated & ~was_reset
+        done = terminated | truncated
+        for key in ("switches", "energy", "axis_offset", "extra_path"):
+            info[key] = np.array([self._core.stats(i)[key] for i in range(self.num_envs)])
+        info["clearance"] = info["min_clearance"]
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            info["final_obs"] = obs.copy()
+            info["final_info"] = {k: v.copy() for k, v in info.items() if k != "final_obs"}
+            resets = [self._draw(i).core() if done[i] else None for i in range(self.num_envs)]
+            obs, _, _, _ = self._core.step(self._zeros, resets, [False] * self.num_envs)
+            self._steps[done] = 0
+            self._needs_reset[:] = False
+        else:
+            self._needs_reset = done
+        return obs, rewards, terminated, truncated, info
+
+    def episode_stats(self, i: int) -> dict[str, Any]:
+        """Totals of sub-env i's current (or just ended) episode."""
+        return dict(self._core.stats(i))
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        if self.render_mode != "rgb_array":
+            return None
+        return tuple(self._core.render(i) for i in range(self.num_envs))
