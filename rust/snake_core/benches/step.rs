@@ -1,1 +1,217 @@
-fn main(){}
+//! Criterion benchmarks of the hot paths: one RK4 step of the controlled robot, the same with the
+//! per-step clearance check, one env step (a decision of 100 RK4 steps) and a batch step.
+//!
+//! `cargo bench -p snake_core --bench step` runs the whole suite in about two minutes (short
+//! samples: the machine is shared, so compare medians, and prefer instruction counts for small
+//! changes). Throughput is in elements: links x steps for the RK4 groups, RK4 steps for an env
+//! step, env steps for a batch step.
+//!
+//! Instruction counting: with `SNAKE_BENCH_STEPS=N` (and optionally `SNAKE_BENCH_N`, default 10)
+//! the binary skips criterion and runs N plain `Simulator::step()` calls, so
+//!
+//! ```text
+//! SNAKE_BENCH_STEPS=1000  valgrind --tool=callgrind target/release/deps/step-* --bench
+//! SNAKE_BENCH_STEPS=11000 valgrind --tool=callgrind target/release/deps/step-* --bench
+//! ```
+//!
+//! give the instructions per step as the difference of the two totals divided by 10000.
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::{BenchmarkId, Criterion, SamplingMode, Throughput};
+use snake_core::batch::{BatchEnv, Command};
+use snake_core::env::{Env, EnvConfig, StepInfo, OBS_DIM};
+use snake_core::geometry::{clearance, Obstacle, Scenario, Shape};
+use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator};
+
+const SIZES: [usize; 4] = [5, 10, 20, 40];
+/// The action that never switches.
+const NO_SWITCH: [f64; 3] = [0.0, 0.0, -1.0];
+
+fn simulator(n: usize) -> Simulator {
+    let robot = RobotParams { n, ..RobotParams::default() };
+    Simulator::new(robot, ControllerParams::default(), IntegrationParams::default(), Gait::default(), 0.0, [0.0, 0.0])
+        .expect("steady start")
+}
+
+fn rect(x: f64, y: f64, width: f64, depth: f64) -> Obstacle {
+    Obstacle { center: [x, y], shape: Shape::Rect { width, depth } }
+}
+
+fn circle(x: f64, y: f64, radius: f64) -> Obstacle {
+    Obstacle { center: [x, y], shape: Shape::Circle { radius } }
+}
+
+/// A corridor 6 m wide with obstacles on both sides of the course, clear of the nominal gait
+/// (whose lateral sway is about +-1.3 m), spread over the first `length` metres.
+fn side_obstacles(length: f64) -> Scenario {
+    let mut obstacles = Vec::new();
+    let count = 8;
+    for i in 0..count {
+        let y = -10.0 + (length + 10.0) * i as f64 / (count - 1) as f64;
+        let side = if i % 2 == 0 { 1.0 } else { -1.0 };
+        obstacles.push(if i % 3 == 0 { circle(side * 2.3, y, 0.4) } else { rect(side * 2.3, y, 0.6, 0.8) });
+    }
+    Scenario::new(Some(3.0), obstacles).expect("valid scenario")
+}
+
+/// (a) One `Simulator::step()`: dynamics + controller at four RK4 stages.
+fn rk4_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("rk4_step");
+    group.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    for n in SIZES {
+        group.throughput(Throughput::Elements(n as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
+            let mut sim = simulator(n);
+            b.iter(|| sim.step().expect("step"));
+            black_box(sim.state());
+        });
+    }
+    group.finish();
+}
+
+/// (b) One step plus the clearance check the env does after every step. The robot is put back at
+/// its start every `RESTART` steps (outside the timing) so it stays among the obstacles.
+fn rk4_step_with_contact(c: &mut Criterion) {
+    const RESTART: u64 = 1000; // 5 s, 2.5 m of travel
+    let mut group = c.benchmark_group("rk4_step_with_contact");
+    group.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    for n in SIZES {
+        group.throughput(Throughput::Elements(n as u64));
+        group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
+            let start = simulator(n);
+            let scenario = side_obstacles(5.0);
+            let r = start.robot().half_width;
+            let mut sim = start.clone();
+            let mut points = vec![[0.0; 2]; n + 1];
+            let mut since_restart = 0;
+            b.iter_custom(|iters| {
+                let mut total = Duration::ZERO;
+                let mut left = iters;
+                while left > 0 {
+                    if since_restart == RESTART {
+                        sim.clone_from(&start);
+                        since_restart = 0;
+                    }
+                    let chunk = left.min(RESTART - since_restart);
+                    let t0 = Instant::now();
+                    for _ in 0..chunk {
+                        sim.step().expect("step");
+                        sim.body_points_into(&mut points);
+                        let c = clearance(&points, r, &scenario, snake_core::env::CLEARANCE_HORIZON);
+                        black_box(c);
+                    }
+                    total += t0.elapsed();
+                    since_restart += chunk;
+                    left -= chunk;
+                }
+                total
+            });
+        });
+    }
+    group.finish();
+}
+
+fn env_config() -> EnvConfig {
+    EnvConfig::default()
+}
+
+/// A long course whose obstacles stay clear of the nominal gait: episodes last hundreds of steps.
+fn env_scenario() -> Scenario {
+    side_obstacles(200.0)
+}
+
+/// (c) One `Env::step` (100 RK4 steps with the clearance check after each) that never switches.
+/// A finished episode is reset outside the timing.
+fn env_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("env_step");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
+    let cfg = env_config();
+    group.throughput(Throughput::Elements(cfg.decision_steps as u64));
+    group.bench_function(BenchmarkId::from_parameter(cfg.robot.n), |b| {
+        let mut env = Env::new(cfg, env_scenario(), 0.0).expect("env");
+        b.iter_custom(|iters| {
+            let mut total = Duration::ZERO;
+            for _ in 0..iters {
+                if env.is_done() {
+                    env.reset(None, 0.0).expect("reset");
+                }
+                let t0 = Instant::now();
+                let info = env.step(NO_SWITCH).expect("env step");
+                total += t0.elapsed();
+                assert!(!info.contact && !info.numerical_failure, "{info:?}");
+                black_box(info);
+            }
+            total
+        });
+    });
+    group.finish();
+}
+
+/// (d) `BatchEnv::step` of N no-switch env steps on 1 and 2 threads. Finished episodes are reset
+/// outside the timing.
+fn batch_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("batch_step");
+    group
+        .sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    let cfg = env_config();
+    for threads in [1usize, 2] {
+        for count in [1usize, 8, 64, 256] {
+            group.throughput(Throughput::Elements(count as u64));
+            let id = BenchmarkId::new(format!("threads{threads}"), count);
+            group.bench_function(id, |b| {
+                let envs: Vec<Env> = (0..count)
+                    .map(|i| Env::new(cfg, env_scenario(), 0.1 * i as f64).expect("env"))
+                    .collect();
+                let mut batch = BatchEnv::new(envs, threads).expect("batch");
+                let commands = vec![Command::Step(NO_SWITCH); count];
+                let mut obs = vec![0.0f32; count * OBS_DIM];
+                let mut infos = vec![StepInfo::default(); count];
+                b.iter_custom(|iters| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..iters {
+                        for i in 0..count {
+                            if batch.envs()[i].is_done() {
+                                batch.env_mut(i).reset(None, 0.1 * i as f64).expect("reset");
+                            }
+                        }
+                        let t0 = Instant::now();
+                        batch.step(&commands, &mut obs, &mut infos).expect("batch step");
+                        total += t0.elapsed();
+                        black_box(&obs);
+                    }
+                    total
+                });
+            });
+        }
+    }
+    group.finish();
+}
+
+/// Plain steps for instruction counting (see the module docs).
+fn count_steps(steps: u64) {
+    let n = std::env::var("SNAKE_BENCH_N").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
+    let mut sim = simulator(n);
+    for _ in 0..steps {
+        sim.step().expect("step");
+    }
+    let checksum: f64 = sim.state().iter().sum();
+    println!("n = {n}, {steps} steps, state checksum {checksum:.17e}");
+}
+
+fn main() {
+    if let Some(steps) = std::env::var("SNAKE_BENCH_STEPS").ok().and_then(|s| s.parse().ok()) {
+        count_steps(steps);
+        return;
+    }
+    let mut c = Criterion::default().configure_from_args();
+    rk4_step(&mut c);
+    rk4_step_with_contact(&mut c);
+    env_step(&mut c);
+    batch_step(&mut c);
+    c.final_summary();
+}

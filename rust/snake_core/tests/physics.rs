@@ -467,44 +467,44 @@ fn f1_and_f2_follow_their_error_dynamics_after_torque_saturation() {
 // 5. Switching the control constraint
 // ------------------------------------------------------------------------------------------
 
-/// Request a switch now and run `seconds` past it; returns the largest and the final distance
-/// of the head (wheel 1) from the designed trace after the switch point.
+/// Request a switch and run `seconds`; returns the final offset of the head (wheel 1) from the
+/// designed trace at the same arc length, head - trace(eta_1): once F1 has settled the head runs
+/// on a copy of the trace shifted by this constant vector.
 fn head_offset_after_switch(sim: &mut Simulator, g: Gait, at_eta: f64, rule: SwitchRule, seconds: f64) -> [f64; 2] {
-    let eta_sw = sim.request_switch(g, at_eta, rule, Infeasible::Defer).unwrap().eta;
-    let mut offsets = [0.0f64; 2];
-    for _ in 0..steps(seconds) {
-        sim.step().unwrap();
-        let eta = sim.eta();
-        if eta > eta_sw {
-            let d = sim.trace().distance(sim.head(), eta - 1.0, eta + 1.0);
-            offsets = [offsets[0].max(d), d];
-        }
-    }
-    offsets
+    sim.request_switch(g, at_eta, rule, Infeasible::Defer).unwrap();
+    sim.run_for(seconds).unwrap();
+    let (head, on_trace) = (sim.head(), sim.trace().position(sim.eta()));
+    [head[0] - on_trace[0], head[1] - on_trace[1]]
+}
+
+fn norm(a: [f64; 2]) -> f64 {
+    a[0].hypot(a[1])
 }
 
 /// Paper Figs. 7 and 9 (DESIGN.md section 4): a continuous switch where theta_d' also matches (same
 /// amplitude, at the crest) keeps F1 = 0 and the head on the designed trace to round-off, while the
-/// naive switch to the same gait sends the head onto an offset trace more than 0.1 m away.
+/// naive switch to the same gait sends the head onto a trace shifted by more than 0.1 m.
 #[test]
 fn continuous_switch_keeps_the_head_on_the_trace_and_naive_switch_strays() {
     let (new_gait, crest) = (gait(FRAC_PI_4, 1.5), Gait::default().quarter_length);
-    let [continuous, _] = head_offset_after_switch(&mut default_sim(), new_gait, crest, SwitchRule::Continuous, 30.0);
-    let [naive_max, naive_end] = head_offset_after_switch(&mut default_sim(), new_gait, crest, SwitchRule::Naive, 30.0);
-    eprintln!("head offset: continuous {continuous:.1e} m, naive {naive_max:.3} m (settles at {naive_end:.3} m)");
-    assert!(continuous < 1e-9, "continuous: {continuous:e}");
-    assert!(naive_end > 0.1, "naive: {naive_end}");
+    let mut sim = default_sim();
+    let continuous = norm(head_offset_after_switch(&mut sim, new_gait, crest, SwitchRule::Continuous, 30.0));
+    let gap = sim.trace().distance(sim.head(), sim.eta() - 1.0, sim.eta() + 1.0);
+    let naive = norm(head_offset_after_switch(&mut default_sim(), new_gait, crest, SwitchRule::Naive, 30.0));
+    eprintln!("head offset after the switch: continuous {continuous:.1e} m (distance {gap:.1e} m), naive {naive:.3} m");
+    assert!(continuous < 1e-9 && gap < 1e-9, "continuous: {continuous:e}, {gap:e}");
+    assert!(naive > 0.1, "naive: {naive}");
 }
 
 /// DESIGN.md section 4 at the simulator level: a generic continuous switch keeps theta_d and the
-/// sign of its slope; the jump of the slope theta_d' alone moves the head, by the first-order
-/// transient of F1'' + alpha F1' + beta F1 = 0 with F1'(0) = -l V jump(theta_d'), not more;
-/// the naive switch at the same point strays an order of magnitude further.
+/// sign of its slope; the jump of the slope theta_d' alone shifts the head's trace, by the
+/// first-order effect int e n_d d eta of the heading error e = F1 / l, F1'' + alpha F1' + beta F1
+/// = 0, F1(0) = 0, F1'(0) = -l V jump(theta_d'); the naive switch shifts it 20 times further.
 #[test]
-fn generic_continuous_switch_moves_the_head_only_by_the_slope_transient() {
-    let (new_gait, at_eta) = (gait(0.6, 1.5), 5.0);
+fn generic_continuous_switch_shifts_the_head_only_by_the_slope_transient() {
+    let (new_gait, at_eta, seconds) = (gait(0.6, 1.5), 5.0, 30.0);
     let mut sim = default_sim();
-    let [_, continuous] = head_offset_after_switch(&mut sim, new_gait, at_eta, SwitchRule::Continuous, 30.0);
+    let continuous = head_offset_after_switch(&mut sim, new_gait, at_eta, SwitchRule::Continuous, seconds);
     let segments = sim.trace().segments();
     let (old, new) = (segments[0].gait, segments[1].gait);
     let eta_sw = segments[1].eta_start;
@@ -512,20 +512,23 @@ fn generic_continuous_switch_moves_the_head_only_by_the_slope_transient() {
     assert!((eta_sw - at_eta).abs() < 1e-9, "switch point {eta_sw}");
     assert!((before.0 - after.0).abs() < 1e-12, "theta_d continuous: {before:?} {after:?}");
     assert_eq!(before.1 >= 0.0, after.1 >= 0.0, "slope sign kept");
-    // First order: the head's heading error e = F1 / l displaces it along the trace normal.
     let ctrl = ControllerParams::default();
     let (v, h) = (ctrl.speed, 1e-3);
-    let predicted = (0..steps(30.0) * 5).fold([0.0; 2], |acc, k| {
-        let t = k as f64 * h;
+    let predicted = (0..(seconds / h) as usize).fold([0.0; 2], |acc, k| {
+        let t = (k as f64 + 0.5) * h;
         let e = linear_decay(ctrl.alpha, ctrl.beta, 0.0, -v * (after.1 - before.1), t)[0];
         let normal = lateral(new.angle(eta_sw + v * t));
         [acc[0] + e * normal[0] * v * h, acc[1] + e * normal[1] * v * h]
     });
-    let predicted = predicted[0].hypot(predicted[1]);
-    let [_, naive] = head_offset_after_switch(&mut default_sim(), new_gait, at_eta, SwitchRule::Naive, 30.0);
-    eprintln!("settled head offset: continuous {continuous:.3e} m (first-order prediction {predicted:.3e} m), naive {naive:.3} m");
-    assert!((continuous - predicted).abs() < 0.02 * predicted, "{continuous} vs {predicted}");
-    assert!(continuous < 1e-2 && naive > 0.1, "continuous {continuous}, naive {naive}");
+    let miss = norm([continuous[0] - predicted[0], continuous[1] - predicted[1]]);
+    let naive = norm(head_offset_after_switch(&mut default_sim(), new_gait, at_eta, SwitchRule::Naive, seconds));
+    eprintln!(
+        "head shift: continuous {:.3e} m, first-order prediction {:.3e} m (miss {miss:.1e} m), naive {naive:.3} m",
+        norm(continuous),
+        norm(predicted)
+    );
+    assert!(miss < 0.02 * norm(predicted), "{continuous:?} vs {predicted:?}");
+    assert!(norm(continuous) < 1e-2 && naive > 20.0 * norm(continuous), "continuous {continuous:?}, naive {naive}");
 }
 
 /// DESIGN.md section 4, feasibility |theta_sw| <= w_b: at the crest of the default gait a
@@ -619,8 +622,6 @@ fn trace_gap_is_kinematic() {
     ];
     let worst = variants.iter().fold(0.0f64, |worst, &(robot, ctrl)| {
         let series = gap_series(&mut simulator(robot, ctrl, Gait::default()));
-        eprintln!("{:e}", series.iter().zip(&reference).fold(0.0f64, |m, (a, b)| a.iter().zip(b).fold(m, |m, (x, y)| m.max((x - y).abs()))));
-        for (k, (a, b)) in series.iter().zip(&reference).enumerate().step_by(10) { eprintln!("{k} {:?}", a.iter().zip(b).map(|(x, y)| x - y).collect::<Vec<_>>()); }
         series.iter().zip(&reference).fold(worst, |m, (a, b)| a.iter().zip(b).fold(m, |m, (x, y)| m.max((x - y).abs())))
     });
     eprintln!("largest gap difference across dynamics and speeds: {worst:.1e} m");
