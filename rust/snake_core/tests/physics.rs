@@ -527,7 +527,7 @@ fn generic_continuous_switch_shifts_the_head_only_by_the_slope_transient() {
         norm(continuous),
         norm(predicted)
     );
-    assert!(miss < 0.02 * norm(predicted), "{continuous:?} vs {predicted:?}");
+    assert!(miss < 0.01 * norm(predicted), "{continuous:?} vs {predicted:?}");
     assert!(norm(continuous) < 1e-2 && naive > 20.0 * norm(continuous), "continuous {continuous:?}, naive {naive}");
 }
 
@@ -574,45 +574,59 @@ fn infeasible_continuous_switch_is_rejected_or_deferred() {
 // 6. The trace gap of the following links (paper Fig. 6)
 // ------------------------------------------------------------------------------------------
 
-/// Every wheel's gap to the trace, sampled every 0.05 m of eta_1 over one gait cycle.
-fn gap_series(sim: &mut Simulator) -> Vec<Vec<f64>> {
+/// Wheel positions and every wheel's gap to the trace at one eta_1.
+struct Pose {
+    wheels: Vec<[f64; 2]>,
+    gaps: Vec<f64>,
+}
+
+/// Poses every 0.05 m of eta_1 over one gait cycle.
+fn poses_over_a_cycle(sim: &mut Simulator) -> Vec<Pose> {
     let d_eta = 0.05;
     let per_sample = (d_eta / (sim.model().ctrl.speed * sim.dt())).round() as u64;
     let samples = (sim.gait().cycle_length() / d_eta).round() as usize;
     (0..samples)
         .map(|_| {
             sim.run_steps(per_sample).unwrap();
-            sim.trace_gaps()
+            Pose { wheels: sim.wheel_positions(), gaps: sim.trace_gaps() }
         })
         .collect()
 }
 
-/// Largest gap of every wheel over the series.
-fn max_gaps(series: &[Vec<f64>]) -> Vec<f64> {
-    series.iter().fold(vec![0.0; series[0].len()], |m, g| m.iter().zip(g).map(|(a, b)| a.max(*b)).collect())
+/// Largest gap of every wheel over the poses.
+fn max_gaps(poses: &[Pose]) -> Vec<f64> {
+    poses.iter().fold(vec![0.0; poses[0].gaps.len()], |m, p| m.iter().zip(&p.gaps).map(|(a, b)| a.max(*b)).collect())
+}
+
+/// Largest |a - b| over matching entries.
+fn max_diff<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item = &'a f64>) -> f64 {
+    a.into_iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
 }
 
 /// Paper Fig. 6 (DESIGN.md sections 3 and 6): at w = pi/4, n = 10, 2l = 1 m the steady gap of
 /// wheel i to the trace grows toward the tail, and it is much smaller for 4L = 10 m than for 4L = 5 m.
 #[test]
 fn trace_gap_grows_toward_the_tail_and_shrinks_with_longer_cycles() {
-    let gaps_for = |quarter| max_gaps(&gap_series(&mut simulator(RobotParams::default(), ControllerParams::default(), gait(FRAC_PI_4, quarter))));
+    let gaps_for = |quarter| {
+        let mut sim = simulator(RobotParams::default(), ControllerParams::default(), gait(FRAC_PI_4, quarter));
+        max_gaps(&poses_over_a_cycle(&mut sim))
+    };
     let (short, long) = (gaps_for(1.25), gaps_for(2.5));
-    let head_half = |g: &[f64]| g[..g.len() / 2].iter().fold(0.0f64, |m, x| m.max(*x));
-    let tail = |g: &[f64]| *g.last().unwrap();
-    eprintln!("max gaps, 4L = 5: {short:.3?}\nmax gaps, 4L = 10: {long:.3?}");
+    eprintln!("largest gap over a cycle, 4L = 5 m: {short:.3?}\n                        4L = 10 m: {long:.3?}");
     for g in [&short, &long] {
+        let head_half = g[..g.len() / 2].iter().fold(0.0f64, |m, x| m.max(*x));
         assert!(g[0] < 1e-8, "the head traces the curve: {}", g[0]);
-        assert!(tail(g) > 2.0 * head_half(g), "tail {} vs head half {}", tail(g), head_half(g));
+        assert!(g.windows(2).all(|w| w[1] > w[0]), "grows link by link: {g:?}");
+        assert!(g[g.len() - 1] > 2.0 * head_half, "tail {} vs head half {head_half}", g[g.len() - 1]);
     }
-    assert!(tail(&short) > 5.0 * tail(&long), "tail gap 4L = 5: {}, 4L = 10: {}", tail(&short), tail(&long));
+    assert!(short.iter().zip(&long).skip(1).all(|(s, l)| *s > 2.5 * l), "4L = 5: {short:?}, 4L = 10: {long:?}");
 }
 
-/// DESIGN.md section 3: in steady state the gap is kinematic: the same, eta for eta, with other
-/// masses, friction, gains and reference speed.
+/// DESIGN.md section 3: in steady state the body pose and the gap are kinematic: the same, eta for
+/// eta, with other masses, friction, gains and reference speed.
 #[test]
 fn trace_gap_is_kinematic() {
-    let reference = gap_series(&mut default_sim());
+    let reference = poses_over_a_cycle(&mut default_sim());
     let robot = RobotParams { m: 3.0, c_t: 0.5, c_r: 0.2, ..RobotParams::default() };
     let variants = [
         (robot, ControllerParams::default()),
@@ -620,12 +634,37 @@ fn trace_gap_is_kinematic() {
         (RobotParams::default(), ControllerParams { speed: 0.25, ..ControllerParams::default() }),
         (robot, ControllerParams { speed: 1.0, ..ControllerParams::default() }),
     ];
-    let worst = variants.iter().fold(0.0f64, |worst, &(robot, ctrl)| {
-        let series = gap_series(&mut simulator(robot, ctrl, Gait::default()));
-        series.iter().zip(&reference).fold(worst, |m, (a, b)| a.iter().zip(b).fold(m, |m, (x, y)| m.max((x - y).abs())))
-    });
-    eprintln!("largest gap difference across dynamics and speeds: {worst:.1e} m");
-    assert!(worst < 1e-6, "{worst:e}");
+    let (mut pose, mut gap) = (0.0f64, 0.0f64);
+    for (robot, ctrl) in variants {
+        for (a, b) in poses_over_a_cycle(&mut simulator(robot, ctrl, Gait::default())).iter().zip(&reference) {
+            pose = pose.max(max_diff(a.wheels.iter().flatten(), b.wheels.iter().flatten()));
+            gap = gap.max(max_diff(&a.gaps, &b.gaps));
+        }
+    }
+    eprintln!("largest difference across dynamics and speeds: wheel positions {pose:.1e} m, gaps {gap:.1e} m");
+    assert!(pose < 1e-9, "wheel positions: {pose:e}");
+    assert!(gap < 1e-6, "gaps (Trace::distance, see trace_distance_is_exact_on_both_sides_of_a_bend): {gap:e}");
+}
+
+/// Distance to a curve, as trace_gaps measures it (DESIGN.md section 3): a point 0.1 m off the
+/// designed trace along its normal, inside or outside the bend (radius >= 2 m), is 0.1 m from it.
+#[test]
+fn trace_distance_is_exact_on_both_sides_of_a_bend() {
+    let trace = default_sim().trace().clone();
+    let mut worst = [0.0f64; 2];
+    for k in 0..1000 {
+        let eta = 3.0 + 0.00637 * k as f64;
+        let (x, (theta, slope, _)) = (trace.position(eta), trace.angle_derivs(eta));
+        for offset in [-0.1, 0.1] {
+            let n = lateral(theta);
+            let d = trace.distance([x[0] + offset * n[0], x[1] + offset * n[1]], eta - 1.5, eta + 1.5);
+            // The centre of curvature lies on the side of n where theta_d' > 0.
+            let inside = usize::from(offset * slope > 0.0);
+            worst[inside] = worst[inside].max((d - 0.1).abs());
+        }
+    }
+    eprintln!("distance error: outside the bend {:.1e} m, inside {:.1e} m", worst[0], worst[1]);
+    assert!(worst[0] < 1e-9 && worst[1] < 1e-9, "outside {:e}, inside {:e}", worst[0], worst[1]);
 }
 
 // ------------------------------------------------------------------------------------------

@@ -1,0 +1,1 @@
+"""Training and tuning scripts of SnakeAvoid (run as `python -m train.<script>`)."""

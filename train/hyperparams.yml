@@ -1,0 +1,21 @@
+# PPO hyperparameters keyed by env id. Each block says where it came from.
+SnakeAvoid-v0:
+  # Source: RL Baselines3 Zoo's PPO blocks for MuJoCo locomotion (hyperparams/ppo.yml:
+  # Swimmer-v3/HalfCheetah: gamma 0.99-0.9999, gae_lambda 0.9-0.95, clip 0.2, lr 3e-4,
+  # normalize: true), adapted to SnakeAvoid's short decision horizon (~40-120 steps per episode):
+  # more parallel envs and shorter rollouts, a small MLP, gamma 0.99.
+  n_envs: 16
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: 3.0e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  normalize_observations: true
+  normalize_rewards: false
+  net_arch: [128, 128]
+  log_std_init: -0.5

@@ -1,0 +1,185 @@
+"""Train a PPO agent on SnakeAvoid-v0 (stable-baselines3).
+
+    python -m train.ppo --total-timesteps 2000000 --exp-name ppo
+    python -m train.ppo --help
+
+Each run writes runs/<env>__<exp>__<seed>__<time>/ with config.yml (the arguments and the
+hyperparameters it ran), model.zip, vecnormalize.pkl, best/ (the best model of the periodic
+evaluation), TensorBoard logs and evaluations.npz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+HYPERPARAMS = Path(__file__).with_name("hyperparams.yml")
+
+
+@dataclass
+class Args:
+    env_id: str = "SnakeAvoid-v0"
+    """Gymnasium id of the environment (a block of the hyperparameter file)."""
+    exp_name: str = "ppo"
+    """Name of the experiment, part of the run folder's name."""
+    seed: int = 1
+    """Seed of PPO, of the training envs (seed .. seed + n_envs - 1) and of the evaluation envs."""
+    total_timesteps: int = 1_500_000
+    """Environment steps to train for."""
+    scenario_family: str = "mixed"
+    """Scenario family to train on (see snake_avoid.scenarios)."""
+    vec_env: str = "native"
+    """Vectorisation: native (Rust batch, rayon), subproc (SB3 SubprocVecEnv) or dummy (DummyVecEnv)."""
+    n_envs: int | None = None
+    """Parallel environments (default: the hyperparameter file's)."""
+    num_threads: int = 2
+    """Rust threads of the native vector env."""
+    torch_threads: int = 1
+    """Torch threads (one is fastest for this small MLP on 2 cores)."""
+    eval_freq: int = 50_000
+    """Evaluate every this many environment steps (0: never)."""
+    eval_episodes: int = 64
+    """Episodes per periodic evaluation (seeds 10_000 + i, never used in training)."""
+    runs_dir: Path = Path("runs")
+    """Folder that holds the run folders."""
+    hyperparams: Path = HYPERPARAMS
+    """YAML file of hyperparameters keyed by env id."""
+    progress_bar: bool = True
+    """Show a progress bar."""
+    device: str = "cpu"
+    """Torch device."""
+    overrides: list[str] = field(default_factory=list)
+    """Hyperparameter overrides as key=value (YAML values), e.g. n_steps=64."""
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    docs = field_docs()
+    for f in dataclasses.fields(Args):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        if f.type in ("bool", bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=docs[f.name])
+        elif f.name == "overrides":
+            parser.add_argument(flag, nargs="*", default=default, help=docs[f.name])
+        else:
+            kind = {"int": int, "str": str, "Path": Path, "int | None": int}[str(f.type)]
+            parser.add_argument(flag, type=kind, default=default, help=f"{docs[f.name]} (default: {default})")
+    return Args(**vars(parser.parse_args(argv)))
+
+
+def field_docs() -> dict[str, str]:
+    """The docstring under each field of Args (read from this file's source)."""
+    import ast
+
+    tree = ast.parse(Path(__file__).read_text())
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Args")
+    docs: dict[str, str] = {}
+    for prev, node in zip(cls.body, cls.body[1:]):
+        if isinstance(prev, ast.AnnAssign) and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):
+            docs[prev.target.id] = str(node.value.value)  # type: ignore[union-attr]
+    return docs
+
+
+def load_hyperparams(args: Args) -> dict[str, Any]:
+    params = dict(yaml.safe_load(args.hyperparams.read_text())[args.env_id])
+    for item in args.overrides:
+        key, _, value = item.partition("=")
+        if key not in params:
+            raise SystemExit(f"unknown hyperparameter {key!r}; known: {sorted(params)}")
+        params[key] = yaml.safe_load(value)
+    if args.n_envs is not None:
+        params["n_envs"] = args.n_envs
+    return params
+
+
+def make_vec_env(args: Args, n_envs: int, seed: int) -> Any:
+    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from snake_avoid.sb3 import NativeVecEnv
+
+    if args.vec_env == "native":
+        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads, scenario_family=args.scenario_family)
+    if args.vec_env not in ("subproc", "dummy"):
+        raise SystemExit(f"unknown --vec-env {args.vec_env!r}: native, subproc or dummy")
+    cls = SubprocVecEnv if args.vec_env == "subproc" else DummyVecEnv
+    return sb3_make_vec_env(
+        "snake_avoid:SnakeAvoid-v0", n_envs=n_envs, seed=seed, vec_env_cls=cls,
+        env_kwargs={"scenario_family": args.scenario_family},
+    )
+
+
+def train(args: Args) -> Path:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    torch.set_num_threads(args.torch_threads)
+    params = load_hyperparams(args)
+    run_dir = args.runs_dir / f"{args.env_id}__{args.exp_name}__{args.seed}__{int(time.time())}"
+    run_dir.mkdir(parents=True, exist_ok=False)
+    config = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
+              "hyperparams": params, "command": " ".join(["python -m train.ppo", *sys.argv[1:]])}
+    (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
+
+    n_envs = int(params.pop("n_envs"))
+    norm_obs = bool(params.pop("normalize_observations"))
+    norm_reward = bool(params.pop("normalize_rewards"))
+    policy_kwargs = {"net_arch": params.pop("net_arch"), "log_std_init": params.pop("log_std_init")}
+    venv = VecNormalize(make_vec_env(args, n_envs, args.seed), norm_obs=norm_obs, norm_reward=norm_reward)
+    model = PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
+                tensorboard_log=str(run_dir / "tb"), verbose=0, **params)
+    callbacks = []
+    if args.eval_freq > 0:
+        eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000)), norm_obs=norm_obs,
+                                norm_reward=False, training=False)
+        callbacks.append(SyncedEvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
+                                            eval_freq=max(args.eval_freq // n_envs, 1), deterministic=True,
+                                            best_model_save_path=str(run_dir / "best"), log_path=str(run_dir)))
+    start = time.perf_counter()
+    model.learn(total_timesteps=args.total_timesteps, callback=callbacks, progress_bar=args.progress_bar)
+    elapsed = time.perf_counter() - start
+    model.save(run_dir / "model.zip")
+    venv.save(str(run_dir / "vecnormalize.pkl"))
+    (run_dir / "timing.yml").write_text(yaml.safe_dump({"wall_seconds": elapsed, "timesteps": int(model.num_timesteps)}))
+    print(f"trained {model.num_timesteps} steps in {elapsed:.0f} s -> {run_dir}")
+    return run_dir
+
+
+def _synced_eval_callback() -> type:
+    """EvalCallback that copies the training VecNormalize statistics into the eval env before
+    evaluating and saves them beside the best model."""
+    from stable_baselines3.common.callbacks import EvalCallback
+    from stable_baselines3.common.vec_env import sync_envs_normalization
+
+    class SyncedEvalCallbackImpl(EvalCallback):
+        def _on_step(self) -> bool:
+            if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                sync_envs_normalization(self.training_env, self.eval_env)
+            best_before = self.best_mean_reward
+            result = super()._on_step()
+            if self.best_mean_reward > best_before and self.best_model_save_path is not None:
+                self.model.get_vec_normalize_env().save(str(Path(self.best_model_save_path) / "vecnormalize.pkl"))
+            return result
+
+    return SyncedEvalCallbackImpl
+
+
+def SyncedEvalCallback(*a: Any, **kw: Any) -> Any:  # noqa: N802 - a class factory
+    return _synced_eval_callback()(*a, **kw)
+
+
+def main(argv: list[str] | None = None) -> None:
+    train(parse_args(argv))
+
+
+if __name__ == "__main__":
+    main()
