@@ -524,6 +524,12 @@ impl BatchEnv {
         Ok((obs, rewards.into_pyarray(py), terminated.into_pyarray(py), info))
     }
 
+    /// y of every env's rearmost body point (N,).
+    fn tail_y<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        let tails: Vec<f64> = self.batch.envs().iter().map(|e| e.body_points().iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)).collect();
+        tails.into_pyarray(py)
+    }
+
     /// Episode totals of env i.
     fn stats<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
         let env = self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))?;

@@ -1,0 +1,224 @@
+"""Non-learned trace designers to compare learned policies with.
+
+- `NoSwitch`: the nominal gait throughout.
+- `HandTuned`: switch to a fixed (w, L) when the head is a fixed distance before the next
+  obstacle, back to the nominal gait once the tail has passed it. Its constants come from
+  `python -m train.tune_handtuned` (grid search on training scenarios), recorded in
+  `train/policies/handtuned.json`.
+- `Planner`: with full knowledge of the scenario, searches (when to switch, for how long, w, L)
+  obstacle by obstacle by simulating candidate plans in the native batch env, and replays the
+  best plan. The upper reference of what is achievable; also a source of demonstrations.
+
+Every policy has `reset(env)` (called after `env.reset`) and `act(obs) -> action`.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from snake_avoid import _core
+from snake_avoid.env import SnakeAvoidEnv
+
+NO_SWITCH = np.array([0.0, 0.0, -1.0], dtype=np.float32)
+HANDTUNED_FILE = Path(__file__).resolve().parents[2] / "train" / "policies" / "handtuned.json"
+#: Constants used when the tuned file is not available (the values the tuning script chose).
+HANDTUNED_DEFAULT = {"w": 0.9, "L": 2.5, "trigger": 2.0}
+
+
+class Policy(Protocol):
+    name: str
+
+    def reset(self, env: SnakeAvoidEnv) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+class NoSwitch:
+    """The nominal gait throughout."""
+
+    name = "no_switch"
+
+    def reset(self, env: SnakeAvoidEnv) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        return NO_SWITCH
+
+
+@dataclass
+class HandTuned:
+    """Switch to (w, L) when the head is `trigger` m before an obstacle's near edge; switch back
+    to the nominal gait once the tail has passed the obstacle's far edge."""
+
+    w: float = HANDTUNED_DEFAULT["w"]
+    L: float = HANDTUNED_DEFAULT["L"]
+    trigger: float = HANDTUNED_DEFAULT["trigger"]
+    name: str = "handtuned"
+
+    @staticmethod
+    def tuned(path: Path = HANDTUNED_FILE) -> "HandTuned":
+        if path.exists():
+            c = json.loads(path.read_text())["constants"]
+            return HandTuned(w=c["w"], L=c["L"], trigger=c["trigger"])
+        return HandTuned()
+
+    def reset(self, env: SnakeAvoidEnv) -> None:
+        self._env = env
+        self._active: int | None = None  # index of the obstacle being avoided
+        self._done: set[int] = set()
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        env = self._env
+        points = env.core.body_points
+        head_y, tail_y = points[0, 1], points[:, 1].min()
+        obstacles = env.scenario.obstacles
+        r = env._config["half_width"]
+        if self._active is not None:
+            o = obstacles[self._active]
+            if tail_y > o.y + o.half_extents()[1] + r:
+                self._done.add(self._active)
+                self._active = None
+                nominal = env._config
+                return env.encode_action(nominal["nominal_w"], nominal["nominal_L"], 1e-6)
+            return NO_SWITCH
+        for j, o in enumerate(obstacles):
+            if j not in self._done and o.y - o.half_extents()[1] - head_y <= self.trigger:
+                self._active = j
+                return env.encode_action(self.w, self.L, 1e-6)
+        return NO_SWITCH
+
+
+@dataclass
+class PlannerBudget:
+    """Candidates simulated per obstacle: random ones, then refinements of the best few."""
+
+    random: int = 160
+    refine: int = 96
+    keep: int = 8
+    max_wait: int = 14
+    max_hold: int = 16
+    seed: int = 0
+
+
+class Planner:
+    """Search, obstacle by obstacle, the plan 'wait s steps, switch to (w, L) after a fraction f
+    of the interval, hold h steps, return to the nominal gait' that passes the obstacle with the
+    best score (success, then clearance, then axis offset and extra path), by simulating every
+    candidate from the episode start in the native batch env. Deterministic for a scenario."""
+
+    name = "planner"
+
+    def __init__(self, budget: PlannerBudget | None = None, num_threads: int = 2) -> None:
+        self.budget = budget or PlannerBudget()
+        self.num_threads = num_threads
+
+    def reset(self, env: SnakeAvoidEnv) -> None:
+        self._plan = self.plan(env)
+        self._t = 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a = self._plan[self._t] if self._t < len(self._plan) else NO_SWITCH
+        self._t += 1
+        return a
+
+    def plan(self, env: SnakeAvoidEnv) -> np.ndarray:
+        """The action sequence chosen for env's current scenario."""
+        cfg = env._config
+        scenario = env.scenario
+        rng = np.random.default_rng(self.budget.seed)
+        r = cfg["half_width"]
+        nominal = env.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)
+        prefix = np.zeros((0, 3), dtype=np.float32)
+        order = sorted(range(len(scenario.obstacles)), key=lambda j: scenario.obstacles[j].y)
+        for j in order:
+            o = scenario.obstacles[j]
+            finish = o.y + o.half_extents()[1] + r
+            params = self._random_params(rng, self.budget.random)
+            scores, schedules, ends = self._evaluate(env, scenario, prefix, params, nominal, finish)
+            best = np.argsort(-scores)[: self.budget.keep]
+            refined = np.concatenate([self._perturb(rng, params[b], self.budget.refine // self.budget.keep) for b in best])
+            s2, sch2, end2 = self._evaluate(env, scenario, prefix, refined, nominal, finish)
+            all_scores = np.concatenate([scores, s2])
+            all_sched = schedules + sch2
+            all_ends = np.concatenate([ends, end2])
+            k = int(np.argmax(all_scores))
+            prefix = all_sched[k][: all_ends[k]]
+        return prefix
+
+    def _random_params(self, rng: np.random.Generator, count: int) -> np.ndarray:
+        """Rows (wait, fraction, hold, a_w, a_L); row 0 is 'never switch'."""
+        b = self.budget
+        p = np.column_stack([
+            rng.integers(0, b.max_wait + 1, count), rng.uniform(0.0, 1.0, count),
+            rng.integers(1, b.max_hold + 1, count), rng.uniform(-1, 1, count), rng.uniform(-1, 1, count),
+        ]).astype(np.float64)
+        p[0] = (-1, 0, 0, 0, 0)
+        return p
+
+    def _perturb(self, rng: np.random.Generator, row: np.ndarray, count: int) -> np.ndarray:
+        if row[0] < 0:
+            return self._random_params(rng, count)
+        p = np.repeat(row[None], count, axis=0)
+        p[:, 0] = np.clip(p[:, 0] + rng.integers(-1, 2, count), 0, self.budget.max_wait)
+        p[:, 1] = np.clip(p[:, 1] + rng.normal(0, 0.15, count), 0.0, 1.0)
+        p[:, 2] = np.clip(p[:, 2] + rng.integers(-2, 3, count), 1, self.budget.max_hold)
+        p[:, 3:] = np.clip(p[:, 3:] + rng.normal(0, 0.15, (count, 2)), -1, 1)
+        return p
+
+    def _schedule(self, prefix: np.ndarray, row: np.ndarray, nominal: np.ndarray, horizon: int) -> np.ndarray:
+        sched = np.tile(NO_SWITCH, (len(prefix) + horizon, 1))
+        sched[: len(prefix)] = prefix
+        wait, frac, hold, aw, al = row
+        if wait >= 0:
+            t = len(prefix) + int(wait)
+            sched[t] = (aw, al, max(frac, 1e-6))
+            back = min(t + int(hold), len(sched) - 1)
+            sched[back] = nominal
+        return sched
+
+    def _evaluate(self, env: SnakeAvoidEnv, scenario: Any, prefix: np.ndarray, params: np.ndarray,
+                  nominal: np.ndarray, finish: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+        k = len(params)
+        horizon = 160
+        schedules = [self._schedule(prefix, row, nominal, horizon) for row in params]
+        stacked = np.stack(schedules).astype(np.float64)
+        batch = _core.BatchEnv(env._config, [scenario.core()] * k, self.num_threads)
+        alive = np.ones(k, dtype=bool)
+        passed = np.zeros(k, dtype=bool)
+        ends = np.full(k, stacked.shape[1])
+        for t in range(stacked.shape[1]):
+            _, _, terminated, info = batch.step(stacked[:, t], [None] * k, alive.tolist())
+            tails = batch.tail_y()
+            crossed = alive & (tails > finish) & ~info["contact"] & ~info["numerical_failure"]
+            passed |= crossed
+            ends[crossed] = t + 1
+            alive &= ~(terminated | crossed)
+            if not alive.any():
+                break
+        scores = np.empty(k)
+        for i in range(k):
+            s = batch.stats(i)
+            if passed[i]:
+                scores[i] = 10.0 + 10.0 * min(s["min_clearance"], 0.3) - abs(s["axis_offset"]) - 2.0 * s["extra_path"]
+            else:
+                scores[i] = -100.0 + s["progress"]
+        return scores, schedules, ends
+
+
+def make(name: str) -> Policy:
+    """A baseline by name: no_switch, handtuned, planner."""
+    if name == "no_switch":
+        return NoSwitch()
+    if name == "handtuned":
+        return HandTuned.tuned()
+    if name == "planner":
+        return Planner()
+    raise _core.InvalidParameterError(f"invalid baseline = {name!r}: allowed no_switch, handtuned, planner")
+
+
+__all__ = ["HandTuned", "NoSwitch", "Planner", "PlannerBudget", "Policy", "make"]
