@@ -222,6 +222,14 @@ def plot(out: Path, scenarios: Sequence[Scenario], results: dict[str, list[Episo
     plt.close(fig)
 
 
+def evaluate_policy_on(policy: Any, scenarios: Sequence[Scenario]) -> dict[str, Any]:
+    """Summary of one policy object on `scenarios` (no files written)."""
+    env = gym.make("SnakeAvoid-v0")
+    summary = summarise([run_episode(env, policy, sc) for sc in scenarios])
+    env.close()
+    return summary
+
+
 def evaluate(policy_specs: Sequence[str], scenarios: Sequence[Scenario], out: Path | None, videos: int = 0,
              verbose: bool = True) -> dict[str, Any]:
     env = gym.make("SnakeAvoid-v0")
