@@ -1,0 +1,532 @@
+"""SnakeAvoid-v0 (snake_avoid.env.SnakeAvoidEnv): API conformance, rewards, determinism,
+pickling, pinned scenarios, validation, rendering and the scenario format."""
+
+from __future__ import annotations
+
+import json
+import math
+import pickle
+from pathlib import Path
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import snake_avoid
+from helpers import NOMINAL, assert_identical, env_rollout, episode_digest, random_actions, run_python
+from snake_avoid import InvalidParameterError
+from snake_avoid.env import SnakeAvoidEnv
+from snake_avoid.scenarios import FAMILIES, Obstacle, Scenario, draw_set, load, sample, save
+
+REWARD_KEYS = {"reward_progress", "reward_contact", "reward_axis", "reward_path", "reward_energy", "reward_success"}
+BODY_COLOUR = (40, 110, 200)
+CONTACT_RED = (220, 30, 30)
+BACKGROUND = (246, 244, 238)
+
+
+def run_nominal(env: gym.Env, scenario: dict[str, Any], max_steps: int = 300) -> list[tuple[np.ndarray, float, bool, bool, dict]]:
+    """Reset into `scenario` and keep the nominal gait until the episode ends."""
+    env.reset(options={"scenario": scenario})
+    out = []
+    for _ in range(max_steps):
+        obs, reward, terminated, truncated, info = env.step(NOMINAL)
+        out.append((obs, float(reward), terminated, truncated, info))
+        if terminated or truncated:
+            break
+    return out
+
+
+def colour_count(frame: np.ndarray, colour: tuple[int, int, int]) -> int:
+    return int(np.all(frame == np.array(colour, dtype=np.uint8), axis=-1).sum())
+
+
+# ----------------------------------------------------------------------------- checkers
+
+
+def test_gymnasium_env_checker_passes_without_warnings(no_warnings: None) -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(gym.make("SnakeAvoid-v0").unwrapped)
+
+
+def test_gymnasium_env_checker_with_rgb_array_rendering(no_warnings: None) -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(gym.make("SnakeAvoid-v0", render_mode="rgb_array").unwrapped)
+
+
+def test_sb3_env_checker_passes_without_warnings(no_warnings: None) -> None:
+    from stable_baselines3.common.env_checker import check_env
+
+    check_env(gym.make("SnakeAvoid-v0").unwrapped, warn=True)
+
+
+def test_make_with_module_prefix_in_fresh_process() -> None:
+    code = (
+        "import sys, gymnasium as gym\n"
+        "assert 'snake_avoid' not in sys.modules\n"
+        "env = gym.make('snake_avoid:SnakeAvoid-v0')\n"
+        "assert type(env.unwrapped).__module__ == 'snake_avoid.env', type(env.unwrapped)\n"
+        "obs, info = env.reset(seed=0)\n"
+        "assert env.observation_space.contains(obs)\n"
+        "obs, r, term, trunc, info = env.step(env.action_space.sample())\n"
+        "print(env.spec.id, env.spec.max_episode_steps, obs.shape)\n"
+    )
+    assert run_python(code) == "SnakeAvoid-v0 200 (31,)"
+
+
+def test_registration_is_idempotent() -> None:
+    snake_avoid.register_envs()
+    snake_avoid.register_envs()
+    spec = gym.spec("SnakeAvoid-v0")
+    assert spec.max_episode_steps == 200
+    assert spec.entry_point == "snake_avoid.env:SnakeAvoidEnv"
+    assert spec.vector_entry_point == "snake_avoid.vector:SnakeAvoidVectorEnv"
+
+
+# ----------------------------------------------------------------------------- spaces, rewards
+
+
+def test_spaces(env: gym.Env) -> None:
+    assert env.observation_space.shape == (snake_avoid.OBS_DIM,) == (31,)
+    assert env.observation_space.dtype == np.float32
+    assert env.action_space.shape == (3,) and env.action_space.dtype == np.float32
+    assert np.all(env.action_space.low == -1.0) and np.all(env.action_space.high == 1.0)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_reward_terms_sum_to_reward_and_obs_in_space(make_env: Callable[..., gym.Env], family: str) -> None:
+    env = make_env(scenario_family=family)
+    steps = 0
+    for episode in range(4):
+        obs, info = env.reset(seed=100 + episode)
+        assert env.observation_space.contains(obs), obs
+        assert isinstance(info["clearance"], float)
+        for a in random_actions(episode, 200):
+            obs, reward, terminated, truncated, info = env.step(a)
+            steps += 1
+            assert isinstance(reward, float)
+            assert obs.dtype == np.float32 and obs.shape == (31,)
+            assert env.observation_space.contains(obs), obs
+            terms = {k: v for k, v in info.items() if k.startswith("reward_")}
+            assert set(terms) == REWARD_KEYS
+            assert abs(sum(terms.values()) - reward) <= 1e-12, (terms, reward)
+            # Each term has its fixed sign and meaning.
+            assert terms["reward_contact"] == (-10.0 if info["contact"] else 0.0)
+            assert terms["reward_success"] == (10.0 if info["is_success"] else 0.0)
+            assert terms["reward_axis"] <= 0.0 and terms["reward_path"] <= 0.0 and terms["reward_energy"] <= 0.0
+            assert info["contact"] == (info["obstacle_contact"] or info["wall_contact"])
+            assert info["terminated"] == terminated
+            if terminated or truncated:
+                break
+    assert steps > 20
+
+
+def test_default_dt_and_time_per_step(make_env: Callable[..., gym.Env]) -> None:
+    env = make_env()
+    assert env.unwrapped.dt == 0.5
+    env.reset(seed=0)
+    env.step(NOMINAL)
+    assert env.unwrapped.core.time == pytest.approx(0.5, abs=1e-12)
+    assert make_env(decision_steps=10, dt=0.01).unwrapped.dt == pytest.approx(0.1)
+
+
+# ----------------------------------------------------------------------------- determinism
+
+
+def test_same_seed_same_actions_bit_identical(make_env: Callable[..., gym.Env]) -> None:
+    actions = random_actions(7, 120)
+    a = env_rollout(make_env(), 42, actions)
+    b = env_rollout(make_env(), 42, actions)
+    assert sum(r["reset"] for r in a) >= 3  # several episodes, reset without a seed in between
+    assert_identical(a, b)
+
+
+def test_seed_determines_scenario(make_env: Callable[..., gym.Env]) -> None:
+    env = make_env()
+    scenarios = []
+    for seed in (1, 2, 1):
+        env.reset(seed=seed)
+        scenarios.append(env.unwrapped.scenario)
+    assert scenarios[0] == scenarios[2] != scenarios[1]
+    # The first reset's scenario is the one sample() draws from the seeded generator.
+    assert scenarios[0] == sample("mixed", np.random.default_rng(1))
+
+
+def test_bit_identical_across_processes() -> None:
+    here = episode_digest(11, 80)
+    child = run_python("import helpers; print(helpers.episode_digest(11, 80))")
+    assert child == here
+    assert episode_digest(12, 80) != here  # the digest does depend on the run
+
+
+# ----------------------------------------------------------------------------- pickling
+
+
+@pytest.mark.parametrize("wrapped", [True, False])
+def test_pickle_mid_episode_continues_bit_identically(make_env: Callable[..., gym.Env], wrapped: bool) -> None:
+    env = make_env() if wrapped else make_env().unwrapped
+    actions = random_actions(3, 90)
+    env.reset(seed=5)
+    # Advance to the middle of an episode.
+    for a in actions[:6]:
+        _, _, terminated, truncated, _ = env.step(a)
+        assert not (terminated or truncated)
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone is not env and clone.unwrapped.scenario == env.unwrapped.scenario
+    # Same continuation, including the resets (without seed) after the episode ends.
+    ends = 0
+    for a in actions[6:]:
+        x, y = env.step(a), clone.step(a)
+        assert_identical(list(x), list(y))
+        if x[2] or x[3]:
+            ends += 1
+            assert_identical(list(env.reset()), list(clone.reset()))
+    assert ends >= 2
+    assert_identical(env.unwrapped.core.body_points, clone.unwrapped.core.body_points)
+
+
+def test_pickle_right_after_reset(env: gym.Env) -> None:
+    env.reset(seed=9)
+    clone = pickle.loads(pickle.dumps(env))
+    for a in random_actions(0, 10):
+        assert_identical(list(env.step(a)), list(clone.step(a)))
+
+
+# ----------------------------------------------------------------------------- pinned scenarios
+
+
+@pytest.mark.parametrize("phase", [0.0, 1.5, 3.0, 4.7])
+def test_nominal_gait_hits_wide_wall(env: gym.Env, collide_scenario: dict, phase: float) -> None:
+    collide_scenario["phase"] = phase
+    steps = run_nominal(env, collide_scenario)
+    *before, (obs, reward, terminated, truncated, info) = steps
+    assert terminated and not truncated
+    assert info["contact"] and info["obstacle_contact"] and not info["wall_contact"]
+    assert not info["is_success"]
+    assert info["reward_contact"] == -10.0
+    assert info["clearance"] <= 0.0 and info["episode_min_clearance"] <= 0.0
+    assert not any(i["contact"] or i["switch_requested"] for *_, i in before)
+    assert info["switches"] == 0
+    assert 5 < len(steps) < 30  # the wall is 7 m ahead, at about 0.45 m per step
+    assert env.unwrapped.scenario == Scenario.from_dict(collide_scenario)
+    assert env.unwrapped.scenario.to_dict() == collide_scenario
+
+
+@pytest.mark.parametrize("phase", [0.0, 1.5, 3.0, 4.7])
+def test_nominal_gait_passes_far_obstacle(env: gym.Env, pass_scenario: dict, phase: float) -> None:
+    pass_scenario["phase"] = phase
+    steps = run_nominal(env, pass_scenario)
+    *before, (obs, reward, terminated, truncated, info) = steps
+    assert terminated and not truncated
+    assert info["is_success"] and not info["contact"]
+    assert info["reward_success"] == 10.0
+    assert reward == pytest.approx(sum(v for k, v in info.items() if k.startswith("reward_")), abs=1e-12)
+    assert all(not i["contact"] and not i["is_success"] and i["min_clearance"] > 0 for *_, i in before)
+    # Success means the whole body is past the obstacle's far edge.
+    tail_y = env.unwrapped.core.body_points[:, 1].min()
+    assert tail_y > 7.0 + 0.25 + 0.1
+    assert env.unwrapped.scenario.to_dict() == pass_scenario
+
+
+def test_contact_without_termination(make_env: Callable[..., gym.Env], collide_scenario: dict) -> None:
+    env = make_env(terminate_on_contact=False)
+    env.reset(options={"scenario": collide_scenario})
+    contacts = 0
+    for _ in range(40):
+        _, reward, terminated, truncated, info = env.step(NOMINAL)
+        contacts += info["contact"]
+        if info["contact"]:
+            assert info["reward_contact"] == -10.0 and not terminated
+    assert contacts >= 2
+
+
+def test_narrow_corridor_wall_contact(env: gym.Env) -> None:
+    steps = run_nominal(env, {"corridor_width": 1.0, "obstacles": [{"shape": "circle", "x": 0.0, "y": 50.0, "radius": 0.1}]})
+    info = steps[-1][-1]
+    assert info["wall_contact"] and not info["obstacle_contact"] and steps[-1][2]
+
+
+def test_pinned_scenario_with_seed_ignores_the_generator(env: gym.Env, pass_scenario: dict) -> None:
+    env.reset(seed=0, options={"scenario": pass_scenario})
+    assert env.unwrapped.scenario == Scenario.from_dict(pass_scenario)
+    env.reset(options={"scenario": Scenario.from_dict(pass_scenario)})  # a Scenario works too
+    assert env.unwrapped.scenario == Scenario.from_dict(pass_scenario)
+
+
+RECT = {"shape": "rect", "x": 0.5, "y": 7.0, "width": 0.6, "depth": 0.6}
+BAD_SCENARIOS = [
+    ({"obstacles": [RECT], "bogus": 1}, "bogus"),
+    ({"phase": 0.0}, "obstacles"),
+    ({"obstacles": []}, "obstacles"),
+    ({"obstacles": "rect"}, "obstacles"),
+    ({"obstacles": [{**RECT, "shape": "triangle"}]}, "shape"),
+    ({"obstacles": [{**RECT, "width": -1.0}]}, "obstacle.width"),
+    ({"obstacles": [{**RECT, "depth": 0.0}]}, "obstacle.depth"),
+    ({"obstacles": [{**RECT, "x": math.nan}]}, "obstacle.x"),
+    ({"obstacles": [{**RECT, "y": math.inf}]}, "obstacle.y"),
+    ({"obstacles": [{**RECT, "x": "0"}]}, "obstacle.x"),
+    ({"obstacles": [{"shape": "circle", "x": 0.0, "y": 7.0}]}, "obstacle.radius"),
+    ({"obstacles": [{"shape": "circle", "x": 0.0, "y": 7.0, "radius": -0.2}]}, "obstacle.radius"),
+    ({"obstacles": [{"shape": "circle", "x": 0.0, "y": 7.0, "radius": 0.3, "width": 1.0}]}, "width"),
+    ({"obstacles": [RECT], "corridor_width": -1}, "corridor_width"),
+    ({"obstacles": [RECT], "corridor_width": math.nan}, "corridor_width"),
+    ({"obstacles": [RECT], "phase": math.inf}, "phase"),
+    ({"obstacles": [RECT], "family": 3}, "family"),
+]
+
+
+@pytest.mark.parametrize(("scenario", "name"), BAD_SCENARIOS, ids=[n + str(i) for i, (_, n) in enumerate(BAD_SCENARIOS)])
+def test_invalid_scenario_raises_and_changes_nothing(make_env: Callable[..., gym.Env], scenario: dict, name: str) -> None:
+    env, reference = make_env(), make_env()
+    actions = random_actions(1, 6)
+    for e in (env, reference):
+        e.reset(seed=21)
+        e.step(actions[0])
+    pinned = env.unwrapped.scenario
+    with pytest.raises(InvalidParameterError) as info:
+        env.reset(options={"scenario": scenario})
+    assert name in str(info.value), str(info.value)
+    assert env.unwrapped.scenario == pinned
+    for a in actions[1:]:
+        assert_identical(list(env.step(a)), list(reference.step(a)))
+
+
+def test_unknown_reset_option(env: gym.Env) -> None:
+    with pytest.raises(InvalidParameterError, match="scenaro"):
+        env.reset(options={"scenaro": {}})
+
+
+# ----------------------------------------------------------------------------- constructor
+
+
+BAD_KWARGS = [
+    ({"n": 1}, "n"),
+    ({"n": 300}, "n"),
+    ({"n": 2.5}, "n"),
+    ({"dt": 0.0}, "dt"),
+    ({"dt": 1.0}, "dt"),
+    ({"l": -1.0}, "l"),
+    ({"speed": 0.0}, "speed"),
+    ({"torque_limit": -1.0}, "torque_limit"),
+    ({"w_min": 1.0, "w_max": 0.5}, "w_max"),
+    ({"w_min": 0.0}, "w_min"),
+    ({"L_min": 3.0, "L_max": 2.0}, "L_max"),
+    ({"decision_steps": 0}, "decision_steps"),
+    ({"decision_steps": 1.5}, "decision_steps"),
+    ({"reward_contact_weight": -1.0}, "reward_contact_weight"),
+    ({"terminate_on_contact": "yes"}, "terminate_on_contact"),
+    ({"nominal_w": 0.0}, "nominal_w"),
+    ({"nominal_L": 0.01}, "nominal_L"),
+    ({"scenario_family": "x"}, "scenario_family"),
+    ({"render_mode": "x"}, "render_mode"),
+]
+
+
+@pytest.mark.parametrize(("kwargs", "name"), BAD_KWARGS, ids=[",".join(f"{k}={v}" for k, v in kw.items()) for kw, _ in BAD_KWARGS])
+def test_invalid_constructor_argument(kwargs: dict, name: str) -> None:
+    with pytest.raises(InvalidParameterError) as info:
+        SnakeAvoidEnv(**kwargs)
+    assert isinstance(info.value, ValueError)
+    assert f"invalid {name} =" in str(info.value), str(info.value)
+
+
+def test_invalid_constructor_argument_through_make() -> None:
+    with pytest.raises(InvalidParameterError, match="invalid n ="):
+        gym.make("SnakeAvoid-v0", n=1)
+    with pytest.raises(InvalidParameterError, match="invalid dt ="):
+        gym.make("SnakeAvoid-v0", dt=0)
+
+
+def test_unknown_constructor_argument_is_type_error() -> None:
+    with pytest.raises(TypeError, match="bogus"):
+        gym.make("SnakeAvoid-v0", bogus=1)
+    with pytest.raises(TypeError, match="bogus"):
+        SnakeAvoidEnv(bogus=1)
+
+
+def test_constructor_arguments_take_effect(make_env: Callable[..., gym.Env]) -> None:
+    env = make_env(n=6, decision_steps=20, scenario_family="slalom")
+    env.reset(seed=0)
+    assert env.unwrapped.core.body_points.shape == (7, 2)
+    assert env.unwrapped.dt == pytest.approx(0.1)
+    assert len(env.unwrapped.scenario.obstacles) == 3
+
+
+# ----------------------------------------------------------------------------- actions
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [[math.nan, 0.0, 0.0], [0.0, math.inf, 0.0], [0.0, 0.0, -math.inf], [0.0, 0.0], [[0.0, 0.0, 0.0]], [0.0, 0.0, 0.0, 0.0]],
+    ids=["nan", "inf", "-inf", "short", "2d", "long"],
+)
+def test_invalid_action_raises_and_changes_nothing(make_env: Callable[..., gym.Env], bad: list) -> None:
+    env, reference = make_env().unwrapped, make_env().unwrapped
+    actions = random_actions(4, 8)
+    for e in (env, reference):
+        e.reset(seed=13)
+        e.step(actions[0])
+    body = env.core.body_points.copy()
+    with pytest.raises(ValueError):
+        env.step(np.array(bad, dtype=np.float32))
+    assert_identical(env.core.body_points, body)
+    for a in actions[1:]:
+        assert_identical(list(env.step(a)), list(reference.step(a)))
+
+
+@pytest.mark.parametrize(
+    ("raw", "clipped"),
+    [([5.0, -7.0, 3.0], [1.0, -1.0, 1.0]), ([-3.0, 2.0, -5.0], [-1.0, 1.0, -1.0]), ([1.5, 0.2, 0.4], [1.0, 0.2, 0.4])],
+)
+def test_actions_outside_box_are_clipped(make_env: Callable[..., gym.Env], raw: list, clipped: list) -> None:
+    env, reference = make_env(), make_env()
+    env.reset(seed=8)
+    reference.reset(seed=8)
+    for _ in range(3):
+        x = env.step(np.array(raw, dtype=np.float32))
+        y = reference.step(np.array(clipped, dtype=np.float32))
+        assert_identical(list(x), list(y))
+
+
+def test_encode_action_round_trip(env: gym.Env) -> None:
+    u = env.unwrapped
+    a = u.encode_action(0.6, 2.0, 0.5)
+    assert a.dtype == np.float32 and a.shape == (3,) and env.action_space.contains(a)
+    w, L, at = u.core.decode_action(tuple(float(x) for x in a))
+    assert (w, L, at) == pytest.approx((0.6, 2.0, 0.5), abs=1e-6)
+    assert u.encode_action(0.6, 2.0)[2] <= 0.0  # no switch
+
+
+def test_switch_action_changes_gait(env: gym.Env) -> None:
+    env.reset(seed=3)
+    obs, *_, info = env.step(env.unwrapped.encode_action(1.0, 3.0, 0.1))
+    assert info["switch_requested"]
+    obs, *_, info = env.step(NOMINAL)
+    assert env.unwrapped.core.gait[:2] == pytest.approx((1.0, 3.0), abs=1e-6)
+    assert obs[2] == pytest.approx(1.0, abs=1e-6) and obs[3] == pytest.approx(3.0, abs=1e-6)
+    assert info["switches"] == 1
+
+
+# ----------------------------------------------------------------------------- time limit
+
+
+def test_time_limit_truncation(env: gym.Env, endless_scenario: dict) -> None:
+    env.reset(options={"scenario": endless_scenario})
+    for k in range(1, 201):
+        _, _, terminated, truncated, info = env.step(NOMINAL)
+        assert not terminated
+        assert truncated == (k == 200), k
+    assert not info["numerical_failure"] and not info["is_success"]
+
+
+def test_custom_max_episode_steps(make_env: Callable[..., gym.Env], endless_scenario: dict) -> None:
+    env = make_env(max_episode_steps=5)
+    env.reset(options={"scenario": endless_scenario})
+    flags = [env.step(NOMINAL)[3] for _ in range(5)]
+    assert flags == [False] * 4 + [True]
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+def test_rgb_array_shows_the_robot(make_env: Callable[..., gym.Env], pass_scenario: dict) -> None:
+    env = make_env(render_mode="rgb_array")
+    env.reset(options={"scenario": pass_scenario})
+    frame = env.render()
+    assert isinstance(frame, np.ndarray) and frame.shape == (480, 480, 3) and frame.dtype == np.uint8
+    assert colour_count(frame, BODY_COLOUR) > 300
+    assert (frame != np.array(BACKGROUND, dtype=np.uint8)).any(axis=-1).sum() > 1000
+    assert colour_count(frame, CONTACT_RED) == 0
+    env.step(NOMINAL)
+    assert not np.array_equal(env.render(), frame)  # the picture follows the robot
+
+
+def test_contact_frame_is_red(make_env: Callable[..., gym.Env], collide_scenario: dict) -> None:
+    env = make_env(render_mode="rgb_array")
+    steps = run_nominal(env, collide_scenario)
+    assert steps[-1][-1]["contact"]
+    frame = env.render()
+    assert colour_count(frame, CONTACT_RED) > 20
+    reds = (frame[..., 0] > 180) & (frame[..., 1] < 80) & (frame[..., 2] < 80)
+    assert reds.sum() > 50
+
+
+def test_render_without_mode_warns(env: gym.Env) -> None:
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="render_mode"):
+        assert env.unwrapped.render() is None
+
+
+# ----------------------------------------------------------------------------- scenarios
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_scenario_dict_round_trip(family: str) -> None:
+    for s in draw_set(family, 15, seed=4):
+        d = s.to_dict()
+        assert set(d) == set(Scenario.KEYS)
+        assert Scenario.from_dict(d) == s
+        assert Scenario.from_dict(json.loads(json.dumps(d))) == s
+        assert Scenario.from_dict(d).to_dict() == d
+        if family != "mixed":
+            assert s.family == family
+        assert 0.0 <= s.phase < 2 * math.pi
+
+
+def test_scenario_families_follow_their_ranges() -> None:
+    for s in draw_set("corridor", 30, seed=1):
+        assert s.corridor_width is not None and 3.4 <= s.corridor_width <= 4.2
+        (o,) = s.obstacles
+        assert abs(o.x) + o.half_extents()[0] <= 0.5 * s.corridor_width + 1e-12
+    for s in draw_set("slalom", 30, seed=1):
+        assert len(s.obstacles) == 3 and s.corridor_width is None
+        ys = [o.y for o in s.obstacles]
+        assert 6.0 <= ys[0] <= 8.0 and all(4.5 <= b - a <= 6.5 for a, b in zip(ys, ys[1:]))
+    for s in draw_set("open", 30, seed=1):
+        (o,) = s.obstacles
+        assert 6.0 <= o.y <= 9.0 and -1.4 <= o.x <= 1.4
+
+
+def test_scenario_save_load_round_trip(tmp_path: Path) -> None:
+    scenarios = draw_set("mixed", 25, seed=99) + [Scenario.from_dict({"obstacles": [RECT], "corridor_width": 3.0, "phase": -0.25})]
+    path = tmp_path / "eval.json"
+    save(scenarios, path)
+    loaded = load(path)
+    assert loaded == scenarios
+    assert [s.to_dict() for s in loaded] == [s.to_dict() for s in scenarios]
+    save(loaded, tmp_path / "again.json")
+    assert (tmp_path / "again.json").read_text() == path.read_text()
+
+
+def test_load_rejects_non_list(tmp_path: Path) -> None:
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"obstacles": [RECT]}))
+    with pytest.raises(InvalidParameterError):
+        load(path)
+
+
+def test_loaded_scenario_replays_identically(make_env: Callable[..., gym.Env], tmp_path: Path) -> None:
+    env = make_env()
+    env.reset(seed=17)
+    original = env.unwrapped.scenario
+    save([original], tmp_path / "one.json")
+    (loaded,) = load(tmp_path / "one.json")
+    actions = random_actions(17, 12)
+    a = [env.step(x) for x in actions]
+    env2 = make_env()
+    env2.reset(options={"scenario": loaded.to_dict()})
+    assert env2.unwrapped.scenario == original
+    b = [env2.step(x) for x in actions]
+    assert_identical([list(x) for x in a], [list(x) for x in b])
+
+
+def test_obstacle_helpers() -> None:
+    rect = Obstacle.from_dict(RECT)
+    assert rect.half_extents() == (0.3, 0.3) and rect.core() == ("rect", 0.5, 7.0, 0.6, 0.6)
+    circle = Obstacle.from_dict({"shape": "circle", "x": 1, "y": 2, "radius": 0.4})
+    assert circle.to_dict() == {"shape": "circle", "x": 1.0, "y": 2.0, "radius": 0.4}
+    assert circle.core() == ("circle", 1.0, 2.0, 0.4, 0.0)
+    s = Scenario.from_dict({"obstacles": [RECT, circle.to_dict()]})
+    assert s.finish_line(0.1) == pytest.approx(7.3 + 0.1)

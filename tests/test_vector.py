@@ -1,0 +1,234 @@
+"""The native vector env (snake_avoid.vector.SnakeAvoidVectorEnv) against N single envs, its
+thread count, autoreset modes, validation, and the SB3 adapter (snake_avoid.sb3.NativeVecEnv)."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+from helpers import assert_identical, env_rollout, random_actions
+from snake_avoid import InvalidParameterError
+from snake_avoid.vector import SnakeAvoidVectorEnv
+
+
+def single_rollouts(num_envs: int, seed: int, actions: np.ndarray, same_step: bool = False, **kwargs: Any) -> list[list[dict[str, Any]]]:
+    """Sub-env i's expected run: a single env reset with seed + i, then reset() without a seed
+    after every episode end."""
+    out = []
+    for i in range(num_envs):
+        env = gym.make("SnakeAvoid-v0", **kwargs)
+        out.append(env_rollout(env, seed + i, actions[:, i], same_step=same_step))
+        env.close()
+    return out
+
+
+def vector_rollout(venv: Any, seed: int, actions: np.ndarray) -> list[tuple]:
+    obs, info = venv.reset(seed=seed)
+    steps = [(obs, None, None, None, info)]
+    for a in actions:
+        steps.append(venv.step(a))
+    return steps
+
+
+def assert_matches_singles(steps: list[tuple], singles: list[list[dict[str, Any]]], same_step: bool = False) -> dict[str, int]:
+    """Compare a vector run with the single envs' runs step by step; count what happened."""
+    counts = {"terminated": 0, "truncated": 0, "autoreset": 0}
+    for t, (obs, rewards, terminated, truncated, info) in enumerate(steps):
+        assert obs.dtype == np.float32 and obs.shape == (len(singles), 31)
+        for i, run in enumerate(singles):
+            rec = run[t]
+            assert_identical(obs[i], rec["obs"], f"step {t}, env {i}, obs")
+            if t == 0:
+                continue
+            assert rewards[i] == rec["reward"], (t, i, rewards[i], rec["reward"])
+            assert bool(terminated[i]) == rec["terminated"], (t, i)
+            assert bool(truncated[i]) == rec["truncated"], (t, i)
+            counts["terminated"] += rec["terminated"]
+            counts["truncated"] += rec["truncated"]
+            if rec["reset"]:
+                counts["autoreset"] += 1
+                continue
+            for key, value in rec["info"].items():
+                assert key in info, f"vector info lacks {key!r}"
+                assert info[key][i] == value, (t, i, key, info[key][i], value)
+            if same_step and (rec["terminated"] or rec["truncated"]):
+                assert "final_obs" in info and "final_info" in info
+                assert_identical(info["final_obs"][i], rec["final_obs"], f"step {t}, env {i}, final_obs")
+    return counts
+
+
+def test_make_vec_returns_native_vector_env(make_vec: Callable[..., Any]) -> None:
+    venv = make_vec(3)
+    assert type(venv) is SnakeAvoidVectorEnv
+    assert venv.num_envs == 3
+    assert venv.max_episode_steps == 200  # from the registration
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    assert venv.observation_space.shape == (3, 31) and venv.action_space.shape == (3, 3)
+    assert venv.single_observation_space == gym.make("SnakeAvoid-v0").observation_space
+    assert venv.dt == 0.5
+
+
+@pytest.mark.parametrize(
+    ("num_envs", "seed", "steps", "kwargs"),
+    [(3, 11, 120, {}), (4, 5, 70, {"max_episode_steps": 15}), (2, 0, 60, {"scenario_family": "corridor", "n": 8})],
+    ids=["default", "short-limit", "corridor-n8"],
+)
+def test_vector_equals_single_envs_next_step(make_vec: Callable[..., Any], num_envs: int, seed: int, steps: int, kwargs: dict) -> None:
+    actions = random_actions(seed + 500, steps, (num_envs, 3))
+    venv = make_vec(num_envs, **kwargs)
+    counts = assert_matches_singles(vector_rollout(venv, seed, actions), single_rollouts(num_envs, seed, actions, **kwargs))
+    # The comparison covered episode ends and the autoreset steps after them.
+    assert counts["terminated"] >= num_envs and counts["autoreset"] >= num_envs, counts
+    if "max_episode_steps" in kwargs:
+        assert counts["truncated"] >= 1, counts
+
+
+def test_vector_equals_single_envs_same_step(make_vec: Callable[..., Any]) -> None:
+    num_envs, seed = 3, 21
+    actions = random_actions(9, 80, (num_envs, 3))
+    venv = make_vec(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=20)
+    assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
+    steps = vector_rollout(venv, seed, actions)
+    counts = assert_matches_singles(steps, single_rollouts(num_envs, seed, actions, same_step=True, max_episode_steps=20), same_step=True)
+    assert counts["terminated"] + counts["truncated"] >= num_envs and counts["autoreset"] == 0, counts
+    # final_obs appears exactly in the steps where some sub-env ended.
+    for obs, rewards, terminated, truncated, info in steps[1:]:
+        assert ("final_obs" in info) == bool(np.any(terminated | truncated))
+
+
+def test_thread_count_does_not_change_results(make_vec: Callable[..., Any]) -> None:
+    actions = random_actions(2, 100, (5, 3))
+    one = vector_rollout(make_vec(5, num_threads=1), 3, actions)
+    two = vector_rollout(make_vec(5, num_threads=2), 3, actions)
+    assert_identical([list(s) for s in one], [list(s) for s in two])
+    assert sum(int(s[2].sum()) for s in one[1:]) >= 5  # episodes did end
+
+
+def test_vector_reset_with_seed_list_and_pinned_scenario(make_vec: Callable[..., Any], pass_scenario: dict) -> None:
+    venv = make_vec(2)
+    obs_a, _ = venv.reset(seed=[7, 8])
+    obs_b, _ = venv.reset(seed=7)
+    assert_identical(obs_a, obs_b)
+    single = gym.make("SnakeAvoid-v0")
+    obs, _ = single.reset(options={"scenario": pass_scenario})
+    obs_v, _ = venv.reset(options={"scenario": pass_scenario})
+    assert_identical(obs_v[0], obs)
+    assert_identical(obs_v[1], obs)
+    with pytest.raises(InvalidParameterError, match="len"):
+        venv.reset(seed=[1, 2, 3])
+
+
+def test_vector_constructor_validation() -> None:
+    for kwargs, name in [
+        ({"num_envs": 0}, "num_envs"),
+        ({"num_envs": 2, "num_threads": 0}, "num_threads"),
+        ({"num_envs": 2, "max_episode_steps": 0}, "max_episode_steps"),
+        ({"num_envs": 2, "render_mode": "human"}, "render_mode"),
+        ({"num_envs": 2, "scenario_family": "x"}, "scenario_family"),
+        ({"num_envs": 2, "dt": 0.0}, "dt"),
+    ]:
+        with pytest.raises(InvalidParameterError, match=name):
+            SnakeAvoidVectorEnv(**kwargs)
+    with pytest.raises(TypeError, match="bogus"):
+        SnakeAvoidVectorEnv(num_envs=2, bogus=1)
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        np.zeros((2, 4)),
+        np.zeros((3, 3)),
+        np.zeros((6,)),  # flat: must not be reinterpreted as (2, 3)
+        np.zeros((3, 2)),  # transposed: must not be reinterpreted as (2, 3)
+        np.zeros((2, 3, 1)),
+        np.array([[0.0, np.nan, 0.0], [0.0, 0.0, 0.0]]),
+        np.array([[0.0, 0.0, 0.0], [np.inf, 0.0, 0.0]]),
+    ],
+    ids=["2x4", "3x3", "flat6", "3x2", "2x3x1", "nan", "inf"],
+)
+def test_invalid_actions_raise_and_change_nothing(make_vec: Callable[..., Any], bad: np.ndarray) -> None:
+    venv, reference = make_vec(2), make_vec(2)
+    actions = random_actions(6, 5, (2, 3))
+    venv.reset(seed=1)
+    reference.reset(seed=1)
+    venv.step(actions[0])
+    reference.step(actions[0])
+    with pytest.raises(ValueError):
+        venv.step(bad)
+    for a in actions[1:]:
+        assert_identical(list(venv.step(a)[:4]), list(reference.step(a)[:4]))
+
+
+def test_vector_render(make_vec: Callable[..., Any]) -> None:
+    venv = make_vec(2, render_mode="rgb_array")
+    venv.reset(seed=0)
+    frames = venv.render()
+    assert len(frames) == 2 and all(f.shape == (480, 480, 3) and f.dtype == np.uint8 for f in frames)
+    assert not np.array_equal(frames[0], frames[1])  # different scenarios
+    assert make_vec(1).render() is None
+
+
+# ----------------------------------------------------------------------------- SB3 adapter
+
+
+def test_sb3_adapter_infos() -> None:
+    from snake_avoid.sb3 import NativeVecEnv
+
+    venv = NativeVecEnv(3, seed=4, max_episode_steps=25)
+    obs = venv.reset()
+    assert obs.shape == (3, 31) and obs.dtype == np.float32
+    returns, lengths = np.zeros(3), np.zeros(3, dtype=int)
+    finished = []
+    for a in random_actions(4, 90, (3, 3)):
+        venv.step_async(a)
+        obs, rewards, dones, infos = venv.step_wait()
+        assert obs.shape == (3, 31) and rewards.dtype == np.float32 and dones.dtype == bool and len(infos) == 3
+        returns += rewards
+        lengths += 1
+        for i, info in enumerate(infos):
+            assert {"is_success", "contact", "min_clearance", "switches", "energy", "numerical_failure"} <= set(info)
+            if not dones[i]:
+                assert "terminal_observation" not in info and "episode" not in info
+                continue
+            term = info["terminal_observation"]
+            assert term.shape == (31,) and term.dtype == np.float32 and venv.observation_space.contains(term)
+            assert not np.array_equal(term, obs[i])  # obs is already the next episode's first
+            assert isinstance(info["TimeLimit.truncated"], bool)
+            assert info["TimeLimit.truncated"] == (info["episode"]["l"] == 25 and not info["is_success"] and not info["contact"] and not info["numerical_failure"])
+            assert info["episode"]["l"] == lengths[i]
+            assert info["episode"]["r"] == pytest.approx(returns[i], abs=1e-3)
+            finished.append(info)
+            returns[i], lengths[i] = 0.0, 0
+    assert len(finished) >= 3
+    assert any(f["TimeLimit.truncated"] for f in finished) or any(f["contact"] or f["is_success"] for f in finished)
+
+
+def test_sb3_adapter_reset_matches_vector_env() -> None:
+    from snake_avoid.sb3 import NativeVecEnv
+
+    venv = NativeVecEnv(2, seed=10)
+    obs = venv.reset()
+    native = SnakeAvoidVectorEnv(num_envs=2)
+    expected, _ = native.reset(seed=10)
+    assert_identical(obs, expected)
+    assert venv.seed(3) == [3, 4]
+    assert_identical(venv.reset(), native.reset(seed=3)[0])
+
+
+def test_sb3_ppo_learns_a_few_hundred_steps() -> None:
+    from stable_baselines3 import PPO
+
+    from snake_avoid.sb3 import NativeVecEnv
+
+    venv = NativeVecEnv(4, seed=0)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, n_epochs=1, seed=0, device="cpu", verbose=0)
+    model.learn(256)
+    assert model.num_timesteps >= 256
+    assert len(model.ep_info_buffer) > 0  # the adapter's "episode" infos reached SB3
+    assert all({"r", "l"} <= set(ep) for ep in model.ep_info_buffer)
+    action, _ = model.predict(venv.reset(), deterministic=True)
+    assert action.shape == (4, 3)
