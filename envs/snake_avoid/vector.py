@@ -119,8 +119,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
         return obs, {"clearance": info["min_clearance"]}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        a = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, -1)
-        if a.shape[1] != 3 or not np.all(np.isfinite(a)):
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, 3) or not np.all(np.isfinite(a)):
             raise ValueError(f"invalid actions: allowed finite values of shape ({self.num_envs}, 3)")
         mode = self.metadata["autoreset_mode"]
         resets = [self._draw(i).core() if self._needs_reset[i] else None for i in range(self.num_envs)]
@@ -135,6 +135,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
         done = terminated | truncated
         for key in ("switches", "energy", "axis_offset", "extra_path"):
             info[key] = np.array([self._core.stats(i)[key] for i in range(self.num_envs)])
+        info["episode_min_clearance"] = np.array([self._core.stats(i)["min_clearance"] for i in range(self.num_envs)])
         info["clearance"] = info["min_clearance"]
         if mode == AutoresetMode.SAME_STEP and done.any():
             info["final_obs"] = obs.copy()
