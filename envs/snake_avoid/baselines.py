@@ -97,8 +97,8 @@ class HandTuned:
 class PlannerBudget:
     """Candidates simulated per obstacle: random ones, then refinements of the best few."""
 
-    random: int = 160
-    refine: int = 96
+    random: int = 128
+    refine: int = 64
     keep: int = 8
     max_wait: int = 14
     max_hold: int = 16
@@ -133,22 +133,22 @@ class Planner:
         rng = np.random.default_rng(self.budget.seed)
         r = cfg["half_width"]
         nominal = env.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)
-        prefix = np.zeros((0, 3), dtype=np.float32)
-        order = sorted(range(len(scenario.obstacles)), key=lambda j: scenario.obstacles[j].y)
-        for j in order:
-            o = scenario.obstacles[j]
+        # A private copy of the episode, advanced along the chosen plan; candidates branch off it.
+        here = _core.Env(cfg, *scenario.core())
+        plan: list[np.ndarray] = []
+        for o in sorted(scenario.obstacles, key=lambda o: o.y):
             finish = o.y + o.half_extents()[1] + r
             params = self._random_params(rng, self.budget.random)
-            scores, schedules, ends = self._evaluate(env, scenario, prefix, params, nominal, finish)
+            scores, schedules, ends = self._evaluate(here, params, nominal, finish)
             best = np.argsort(-scores)[: self.budget.keep]
             refined = np.concatenate([self._perturb(rng, params[b], self.budget.refine // self.budget.keep) for b in best])
-            s2, sch2, end2 = self._evaluate(env, scenario, prefix, refined, nominal, finish)
-            all_scores = np.concatenate([scores, s2])
-            all_sched = schedules + sch2
-            all_ends = np.concatenate([ends, end2])
-            k = int(np.argmax(all_scores))
-            prefix = all_sched[k][: all_ends[k]]
-        return prefix
+            s2, sch2, end2 = self._evaluate(here, refined, nominal, finish)
+            k = int(np.argmax(np.concatenate([scores, s2])))
+            chosen = (schedules + sch2)[k][: np.concatenate([ends, end2])[k]]
+            for a in chosen:
+                here.step(tuple(float(x) for x in a))
+            plan.extend(chosen)
+        return np.array(plan, dtype=np.float32).reshape(-1, 3)
 
     def _random_params(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Rows (wait, fraction, hold, a_w, a_L); row 0 is 'never switch'."""
@@ -170,31 +170,29 @@ class Planner:
         p[:, 3:] = np.clip(p[:, 3:] + rng.normal(0, 0.15, (count, 2)), -1, 1)
         return p
 
-    def _schedule(self, prefix: np.ndarray, row: np.ndarray, nominal: np.ndarray, horizon: int) -> np.ndarray:
-        sched = np.tile(NO_SWITCH, (len(prefix) + horizon, 1))
-        sched[: len(prefix)] = prefix
+    def _schedule(self, row: np.ndarray, nominal: np.ndarray, horizon: int) -> np.ndarray:
+        sched = np.tile(NO_SWITCH, (horizon, 1))
         wait, frac, hold, aw, al = row
         if wait >= 0:
-            t = len(prefix) + int(wait)
+            t = int(wait)
             sched[t] = (aw, al, max(frac, 1e-6))
-            back = min(t + int(hold), len(sched) - 1)
-            sched[back] = nominal
+            sched[min(t + int(hold), horizon - 1)] = nominal
         return sched
 
-    def _evaluate(self, env: SnakeAvoidEnv, scenario: Any, prefix: np.ndarray, params: np.ndarray,
-                  nominal: np.ndarray, finish: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    def _evaluate(self, here: Any, params: np.ndarray, nominal: np.ndarray,
+                  finish: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+        """Score every candidate by simulating it from `here` until the tail passes `finish`."""
         k = len(params)
         horizon = 160
-        schedules = [self._schedule(prefix, row, nominal, horizon) for row in params]
+        schedules = [self._schedule(row, nominal, horizon) for row in params]
         stacked = np.stack(schedules).astype(np.float64)
-        batch = _core.BatchEnv(env._config, [scenario.core()] * k, self.num_threads)
+        batch = here.clone_batch(k, self.num_threads)
         alive = np.ones(k, dtype=bool)
         passed = np.zeros(k, dtype=bool)
-        ends = np.full(k, stacked.shape[1])
-        for t in range(stacked.shape[1]):
+        ends = np.full(k, horizon)
+        for t in range(horizon):
             _, _, terminated, info = batch.step(stacked[:, t], [None] * k, alive.tolist())
-            tails = batch.tail_y()
-            crossed = alive & (tails > finish) & ~info["contact"] & ~info["numerical_failure"]
+            crossed = alive & (batch.tail_y() > finish) & ~info["contact"] & ~info["numerical_failure"]
             passed |= crossed
             ends[crossed] = t + 1
             alive &= ~(terminated | crossed)

@@ -91,6 +91,10 @@ class Obstacle:
             v = d[k]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise InvalidParameterError(f"invalid obstacle.{k} = {v!r}: allowed a finite number")
+            if k in ("width", "depth", "radius") and not 1e-3 <= v <= 100:
+                raise InvalidParameterError(f"invalid obstacle.{k} = {v!r}: allowed [0.001, 100] m")
+            if k in ("x", "y") and abs(v) > 1e4:
+                raise InvalidParameterError(f"invalid obstacle.{k} = {v!r}: allowed [-1e4, 1e4] m")
             values[k] = float(v)
         return Obstacle(shape=shape, **values)
 

@@ -147,7 +147,8 @@ impl EnvConfig {
         self.robot.validate()?;
         self.ctrl.validate()?;
         self.integ.validate()?;
-        Gait::new(self.nominal.w, self.nominal.quarter_length)?;
+        check_range("nominal_w", self.nominal.w, 1e-3, Gait::W_MAX)?;
+        check_range("nominal_L", self.nominal.quarter_length, Gait::L_MIN, Gait::L_MAX)?;
         if !(1..=100_000).contains(&self.decision_steps) {
             return Err(SimError::InvalidParam {
                 name: "decision_steps",

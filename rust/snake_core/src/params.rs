@@ -7,7 +7,8 @@ use crate::error::{check_positive, check_range, SimError, SimResult};
 /// `m`, each with a passive wheel at its middle that cannot slip sideways.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobotParams {
-    /// Number of links, 2..=256. Default 10 (the paper's robot).
+    /// Number of links, 3..=256 (two links leave one torque for two constraints). Default 10
+    /// (the paper's robot).
     pub n: usize,
     /// Half-length of a link, m. Default 0.5 (links of 1.0 m, as in the paper).
     pub l: f64,
@@ -39,11 +40,11 @@ impl RobotParams {
     }
 
     pub fn validate(&self) -> SimResult<()> {
-        if !(2..=256).contains(&self.n) {
+        if !(3..=256).contains(&self.n) {
             return Err(SimError::InvalidParam {
                 name: "n",
                 value: self.n.to_string(),
-                allowed: "[2, 256]".into(),
+                allowed: "[3, 256]".into(),
             });
         }
         check_positive("l", self.l, 100.0)?;

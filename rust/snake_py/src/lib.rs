@@ -17,9 +17,9 @@ use snake_core::{
     SwitchRule,
 };
 
-create_exception!(_core, InvalidParameterError, PyValueError, "A parameter or input outside its allowed range.");
-create_exception!(_core, InfeasibleSwitchError, InvalidParameterError, "A continuous switch to an amplitude below the current desired angle.");
-create_exception!(_core, NumericalError, PyArithmeticError, "The simulation failed numerically (near-singular B or a non-finite state).");
+create_exception!(snake_avoid._core, InvalidParameterError, PyValueError, "A parameter or input outside its allowed range.");
+create_exception!(snake_avoid._core, InfeasibleSwitchError, InvalidParameterError, "A continuous switch to an amplitude below the current desired angle.");
+create_exception!(snake_avoid._core, NumericalError, PyArithmeticError, "The simulation failed numerically (near-singular B or a non-finite state).");
 
 /// The one mapping of core errors to Python exceptions.
 fn to_py(err: SimError) -> PyErr {
@@ -75,8 +75,8 @@ impl Simulator {
         vartheta: f64, xi: f64, speed: f64, torque_limit: Option<f64>, min_singular_value: f64,
         dt: f64, w: f64, L: f64, phase: f64, head: (f64, f64),
     ) -> PyResult<Self> {
-        if !(2..=256).contains(&n) {
-            return Err(invalid("n", n, "[2, 256]"));
+        if !(3..=256).contains(&n) {
+            return Err(invalid("n", n, "[3, 256]"));
         }
         let robot = RobotParams { n: n as usize, l, m, c_t, c_r, half_width };
         let ctrl = ControllerParams { alpha, beta, vartheta, xi, speed, torque_limit, min_singular_value };
@@ -257,9 +257,9 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
         };
         match key.as_str() {
             "n" => {
-                let n: i64 = value.extract().map_err(|_| invalid("n", value.to_string(), "an integer in [2, 256]"))?;
-                if !(2..=256).contains(&n) {
-                    return Err(invalid("n", n, "[2, 256]"));
+                let n: i64 = value.extract().map_err(|_| invalid("n", value.to_string(), "an integer in [3, 256]"))?;
+                if !(3..=256).contains(&n) {
+                    return Err(invalid("n", n, "[3, 256]"));
                 }
                 c.robot.n = n as usize;
             }
@@ -416,6 +416,15 @@ impl Env {
     /// Link end points ((n+1) x 2).
     #[getter]
     fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> { points_array(py, self.env.body_points()) }
+
+    /// A batch of `k` copies of this environment in its current state (for planning by
+    /// simulation from here).
+    fn clone_batch(&self, k: usize, num_threads: usize) -> PyResult<BatchEnv> {
+        if !(1..=100_000).contains(&k) {
+            return Err(invalid("k", k, "[1, 100000]"));
+        }
+        Ok(BatchEnv { batch: CoreBatch::new(vec![self.env.clone(); k], num_threads).map_err(to_py)? })
+    }
     #[getter]
     fn head(&self) -> (f64, f64) { let h = self.env.sim().head(); (h[0], h[1]) }
     #[getter]
