@@ -2,7 +2,7 @@
 //! core's errors to Python exceptions and releases the GIL around simulation work; no physics
 //! lives here.
 
-use numpy::ndarray::Array2;
+use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyArithmeticError, PyValueError};
@@ -402,15 +402,7 @@ impl Env {
     /// RGB frame (height x width x 3, uint8) showing `view` metres vertically.
     #[pyo3(signature = (width=480, height=480, view=14.0))]
     fn render<'py>(&self, py: Python<'py>, width: u32, height: u32, view: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
-            return Err(invalid("width/height", format!("{width}x{height}"), "[16, 4096] each"));
-        }
-        if !(view.is_finite() && view > 0.5 && view < 1e4) {
-            return Err(invalid("view", view, "(0.5, 1e4)"));
-        }
-        let env = &self.env;
-        let rgb = py.detach(|| render_rgb(env, width, height, view));
-        Ok(numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb).expect("h x w x 3").into_pyarray(py))
+        frame(py, &self.env, width, height, view)
     }
 
     /// Link end points ((n+1) x 2).
@@ -469,6 +461,12 @@ struct BatchEnv {
 }
 
 type ResetSpec = (Option<f64>, Vec<ObstacleTuple>, f64);
+
+impl BatchEnv {
+    fn env(&self, i: usize) -> PyResult<&CoreEnv> {
+        self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))
+    }
+}
 
 #[pymethods]
 impl BatchEnv {
@@ -541,20 +539,26 @@ impl BatchEnv {
 
     /// Episode totals of env i.
     fn stats<'py>(&self, py: Python<'py>, i: usize) -> PyResult<Bound<'py, PyDict>> {
-        let env = self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))?;
-        stats_dict(py, env)
+        stats_dict(py, self.env(i)?)
     }
 
     /// RGB frame of env i.
     #[pyo3(signature = (i, width=480, height=480, view=14.0))]
     fn render<'py>(&self, py: Python<'py>, i: usize, width: u32, height: u32, view: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
-        let env = self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))?;
-        if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) || !(view > 0.5 && view < 1e4) {
-            return Err(invalid("width/height/view", format!("{width}x{height}/{view}"), "[16, 4096] px, view in (0.5, 1e4) m"));
-        }
-        let rgb = py.detach(|| render_rgb(env, width, height, view));
-        Ok(numpy::ndarray::Array3::from_shape_vec((height as usize, width as usize, 3), rgb).expect("h x w x 3").into_pyarray(py))
+        frame(py, self.env(i)?, width, height, view)
     }
+}
+
+/// An RGB frame of `env` (height x width x 3, uint8), drawn with the GIL released.
+fn frame<'py>(py: Python<'py>, env: &CoreEnv, width: u32, height: u32, view: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
+        return Err(invalid("width/height", format!("{width}x{height}"), "[16, 4096] each"));
+    }
+    if !(view.is_finite() && view > 0.5 && view < 1e4) {
+        return Err(invalid("view", view, "(0.5, 1e4) m"));
+    }
+    let rgb = py.detach(|| render_rgb(env, width, height, view));
+    Ok(Array3::from_shape_vec((height as usize, width as usize, 3), rgb).expect("h x w x 3").into_pyarray(py))
 }
 
 /// (name, low, high, unit) of every observation entry.
