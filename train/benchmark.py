@@ -1,0 +1,282 @@
+"""Throughput benchmark: SnakeAvoid-v0 beside Gymnasium's MuJoCo Swimmer-v5, the native vector
+env, and PPO training with three kinds of VecEnv. Prints one markdown table, writes JSON.
+
+    python -m train.benchmark            # full run (minutes)
+    python -m train.benchmark --quick    # smoke run: few steps, no SubprocVecEnv
+
+1. Single env via gymnasium.make (random actions from a seeded action space, reset at episode
+   end): env steps/s and simulated seconds per wall second (env.unwrapped.dt), median of
+   --repeats repeats of --steps steps; SnakeAvoid's and Swimmer's repeats are interleaved so both
+   see the same machine load.
+2. gymnasium.make_vec("SnakeAvoid-v0", num_envs=N, num_threads=T) for T = 1, 2: env steps/s
+   (N x vector steps / time), per-env cost, 2-thread speedup and, at the largest N, the per-env
+   cost relative to the single env's step. Each repeat runs about --steps env steps. With
+   NEXT_STEP autoreset the step after an episode's end only resets (no simulation) yet counts
+   as a step: ~3-4% of the steps under random actions, which flatters these rows a little.
+3. stable-baselines3 PPO (train/hyperparams.yml's SnakeAvoid-v0 block, VecNormalize as in
+   train.ppo, torch with one thread) for --ppo-steps timesteps with NativeVecEnv, DummyVecEnv and
+   SubprocVecEnv: training steps/s and the share of model.learn's wall time spent inside the
+   VecEnv (a timing VecEnvWrapper directly around it: reset, step_async, step_wait).
+
+Actions are drawn before each timed loop, so the timings hold the env (and its wrappers) only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from datetime import datetime
+from pathlib import Path
+from typing import Any, Callable, Hashable, TypeVar
+
+import gymnasium as gym
+
+import snake_avoid  # noqa: F401 - registers SnakeAvoid-v0
+
+SNAKE, SWIMMER = "SnakeAvoid-v0", "Swimmer-v5"
+THREADS = (1, 2)
+PPO_VEC_ENVS = ("native", "dummy", "subproc")
+K = TypeVar("K", bound=Hashable)
+
+
+@dataclass
+class Row:
+    """One line of the table; `us_per_step` is per env step (per training step for PPO)."""
+
+    part: str
+    config: str
+    steps_per_s: float
+    us_per_step: float
+    sim_per_wall: float | None = None
+    env_share: float | None = None
+    compare: str = ""
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def machine() -> dict[str, Any]:
+    cpu = platform.processor() or "unknown"
+    try:
+        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                   if line.startswith("model name"))
+    except (OSError, StopIteration):
+        pass
+    return {"date": datetime.now().astimezone().isoformat(timespec="seconds"), "platform": platform.platform(),
+            "python": platform.python_version(), "cpu_count": os.cpu_count(), "cpu_model": cpu,
+            "load_average": [round(x, 2) for x in os.getloadavg()]}
+
+
+def interleave(runs: dict[K, Callable[[], float]], repeats: int) -> dict[K, list[float]]:
+    """Each run returns steps/s of one repeat; repeat r of every run happens before repeat r + 1."""
+    rates: dict[K, list[float]] = {k: [] for k in runs}
+    for _ in range(repeats):
+        for k, run in runs.items():
+            rates[k].append(run())
+    return rates
+
+
+def single_run(env: gym.Env, steps: int) -> Callable[[], float]:
+    def run() -> float:
+        actions = [env.action_space.sample() for _ in range(steps)]
+        start = time.perf_counter()
+        for a in actions:
+            _, _, terminated, truncated, _ = env.step(a)
+            if terminated or truncated:
+                env.reset()
+        return steps / (time.perf_counter() - start)
+
+    return run
+
+
+def vector_run(venv: gym.vector.VectorEnv, vector_steps: int) -> Callable[[], float]:
+    def run() -> float:
+        actions = [venv.action_space.sample() for _ in range(vector_steps)]
+        start = time.perf_counter()
+        for a in actions:
+            venv.step(a)  # NEXT_STEP autoreset: ended sub-envs reset themselves
+        return venv.num_envs * vector_steps / (time.perf_counter() - start)
+
+    return run
+
+
+def bench_single(steps: int, repeats: int, seed: int) -> list[Row]:
+    envs = {SNAKE: gym.make(SNAKE)}
+    if importlib.util.find_spec("mujoco") is None:
+        log(f"NOTE: {SWIMMER} skipped: the mujoco package is missing (pip install -e '.[bench]').")
+    else:
+        try:
+            envs[SWIMMER] = gym.make(SWIMMER)
+        except (gym.error.DependencyNotInstalled, ImportError) as e:
+            log(f"NOTE: {SWIMMER} skipped: {e}")
+    for env in envs.values():
+        env.action_space.seed(seed)
+        env.reset(seed=seed)
+        single_run(env, min(steps, 10))()  # warm-up
+    log(f"single env: {list(envs)}, {repeats} x {steps} steps")
+    rates = interleave({k: single_run(env, steps) for k, env in envs.items()}, repeats)
+    rows = []
+    for k, env in envs.items():
+        rate, dt = statistics.median(rates[k]), float(getattr(env.unwrapped, "dt"))
+        rows.append(Row("single env", k, rate, 1e6 / rate, rate * dt, detail={"dt": dt, "repeats": rates[k]}))
+        env.close()
+    if len(rows) == 2:
+        ratio = rows[0].sim_per_wall / rows[1].sim_per_wall  # type: ignore[operator]
+        rows[0].compare = f"sim s/wall s = {ratio:.2f}x {SWIMMER}'s"
+        rows[0].detail["sim_per_wall_ratio_vs_swimmer"] = ratio
+    else:
+        rows[0].compare = f"no ratio: {SWIMMER} skipped"
+    return rows
+
+
+def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_us: float) -> list[Row]:
+    rows = []
+    for n in sizes:
+        vector_steps = max(10, math.ceil(steps / n))
+        venvs = {t: gym.make_vec(SNAKE, num_envs=n, num_threads=t) for t in THREADS}
+        for venv in venvs.values():
+            venv.action_space.seed(seed)
+            venv.reset(seed=seed)
+        log(f"vector env: N = {n}, T = {THREADS}, {repeats} x {vector_steps} vector steps")
+        rates = interleave({t: vector_run(venv, vector_steps) for t, venv in venvs.items()}, repeats)
+        base = statistics.median(rates[THREADS[0]])
+        for t, venv in venvs.items():
+            rate = statistics.median(rates[t])
+            notes = [f"{t} / {THREADS[0]} threads: {rate / base:.2f}x"] if t != THREADS[0] else []
+            if n == max(sizes):
+                notes.append(f"per-env cost = {1e6 / rate / single_us:.2f}x single env step")
+            rows.append(Row("vector env", f"N={n} T={t}", rate, 1e6 / rate, compare="; ".join(notes),
+                            detail={"num_envs": n, "num_threads": t, "vector_steps": vector_steps, "repeats": rates[t]}))
+            venv.close()
+    return rows
+
+
+def ppo_setup(seed: int) -> tuple[Any, dict[str, Any]]:
+    from train.ppo import Args, load_hyperparams
+
+    args = Args(seed=seed)
+    return args, load_hyperparams(args)
+
+
+def bench_ppo(kinds: list[str], timesteps: int, seed: int) -> list[Row]:
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
+
+    from train.ppo import make_vec_env
+
+    class EnvTimer(VecEnvWrapper):
+        """Accumulates the wall time spent inside the wrapped VecEnv."""
+
+        def __init__(self, venv: Any) -> None:
+            super().__init__(venv)
+            self.seconds = 0.0
+
+        def _timed(self, fn: Callable[..., Any], *a: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return fn(*a)
+            finally:
+                self.seconds += time.perf_counter() - start
+
+        def reset(self) -> Any:
+            return self._timed(self.venv.reset)
+
+        def step_async(self, actions: Any) -> None:
+            self._timed(self.venv.step_async, actions)
+
+        def step_wait(self) -> Any:
+            return self._timed(self.venv.step_wait)
+
+    torch.set_num_threads(1)
+    rows = []
+    for kind in kinds:
+        args, params = ppo_setup(seed)
+        args.vec_env = kind
+        n_envs = int(params.pop("n_envs"))
+        policy_kwargs = {"net_arch": params.pop("net_arch"), "log_std_init": params.pop("log_std_init")}
+        timer = EnvTimer(make_vec_env(args, n_envs, seed))
+        venv = VecNormalize(timer, norm_obs=bool(params.pop("normalize_observations")),
+                            norm_reward=bool(params.pop("normalize_rewards")))
+        model = PPO("MlpPolicy", venv, seed=seed, device="cpu", policy_kwargs=policy_kwargs, verbose=0, **params)
+        log(f"PPO: {kind}, {timesteps} timesteps")
+        start = time.perf_counter()
+        model.learn(total_timesteps=timesteps)
+        total = time.perf_counter() - start
+        timer.close()
+        rate = model.num_timesteps / total
+        rows.append(Row("PPO", kind, rate, 1e6 / rate, env_share=timer.seconds / total,
+                        detail={"timesteps": model.num_timesteps, "wall_s": total, "env_s": timer.seconds}))
+    dummy = next((r for r in rows if r.config == "dummy"), None)
+    for r in rows:
+        if dummy is not None and r is not dummy:
+            r.compare = f"{r.steps_per_s / dummy.steps_per_s:.2f}x dummy's training steps/s"
+    return rows
+
+
+def table(rows: list[Row]) -> str:
+    def fmt(x: float | None, spec: str) -> str:
+        return "" if x is None else format(x, spec)
+
+    lines = ["| part | config | steps/s | us/step | sim s / wall s | env share | comparison |",
+             "|---|---|---:|---:|---:|---:|---|"]
+    lines += [f"| {r.part} | {r.config} | {r.steps_per_s:,.0f} | {r.us_per_step:,.1f} | {fmt(r.sim_per_wall, ',.1f')} "
+              f"| {fmt(r.env_share, '.0%')} "
+              f"| {r.compare} |" for r in rows]
+    return "\n".join(lines)
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int, help="env steps per repeat (default 2000; --quick 100)")
+    p.add_argument("--repeats", type=int, help="repeats; the table shows the median (default 5; --quick 2)")
+    p.add_argument("--ppo-steps", type=int, help="PPO timesteps per VecEnv (default 3 rollouts: 3 n_envs n_steps; --quick 1)")
+    p.add_argument("--vec-envs", type=int, nargs="+", default=[1, 8, 64], help="num_envs of the vector env (default 1 8 64)")
+    p.add_argument("--seed", type=int, default=0, help="seed of envs, action spaces and PPO (default 0)")
+    p.add_argument("--out", type=Path, default=Path("bench_out/benchmark.json"), help="JSON output (default bench_out/benchmark.json)")
+    p.add_argument("--quick", action="store_true", help="smoke run: few steps and repeats, one rollout, no SubprocVecEnv")
+    args = p.parse_args(argv)
+    args.steps = args.steps or (100 if args.quick else 2000)
+    args.repeats = args.repeats or (2 if args.quick else 5)
+    if min(args.steps, args.repeats, *args.vec_envs) < 1:
+        p.error("--steps, --repeats and --vec-envs must be >= 1")
+    return args
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    info = machine()
+    print(f"# SnakeAvoid benchmark, {info['date']}\n")
+    print(f"{info['platform']}, Python {info['python']}, {info['cpu_count']} CPUs ({info['cpu_model']}), "
+          f"load average {' '.join(map(str, info['load_average']))}\n")
+    _, params = ppo_setup(args.seed)
+    rollout = int(params["n_envs"]) * int(params["n_steps"])
+    ppo_steps = args.ppo_steps or (1 if args.quick else 3) * rollout
+    kinds = [k for k in PPO_VEC_ENVS if not (args.quick and k == "subproc")]
+
+    rows = bench_single(args.steps, args.repeats, args.seed)
+    rows += bench_vector(args.vec_envs, args.steps, args.repeats, args.seed, single_us=rows[0].us_per_step)
+    rows += bench_ppo(kinds, ppo_steps, args.seed)
+    print(table(rows))
+    if args.quick:
+        print("\n(--quick: small sizes, SubprocVecEnv skipped; not for quoting)")
+
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    args.out.write_text(json.dumps({"machine": info, "settings": {**settings, "ppo_steps": ppo_steps},
+                                    "results": [asdict(r) for r in rows]}, indent=2))
+    print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
