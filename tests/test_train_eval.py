@@ -1,0 +1,100 @@
+"""Smoke tests of the real training script, the evaluation CLI and the baselines (subprocesses)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+import yaml
+
+from snake_avoid.baselines import HANDTUNED_FILE, NoSwitch, Planner, PlannerBudget
+from snake_avoid.evaluation import run_episode, wilson
+from snake_avoid.scenarios import Scenario, draw_set, save
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    result = subprocess.run([sys.executable, *args], cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    return result
+
+
+@pytest.fixture(scope="module")
+def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A run folder of the real training script, a few hundred steps long."""
+    runs = tmp_path_factory.mktemp("runs")
+    run("-m", "train.ppo", "--total-timesteps", "256", "--n-envs", "2", "--eval-freq", "128",
+        "--eval-episodes", "2", "--runs-dir", str(runs), "--no-progress-bar", "--exp-name", "smoke",
+        "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1")
+    (folder,) = runs.iterdir()
+    return folder
+
+
+def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
+    assert trained_run.name.startswith("SnakeAvoid-v0__smoke__1__")
+    for name in ("config.yml", "model.zip", "vecnormalize.pkl", "timing.yml", "evaluations.npz", "best/best_model.zip"):
+        assert (trained_run / name).exists(), name
+    assert any((trained_run / "tb").rglob("events.out.tfevents.*"))
+    config = yaml.safe_load((trained_run / "config.yml").read_text())
+    assert config["hyperparams"]["n_steps"] == 64 and config["hyperparams"]["n_envs"] == 2
+    assert yaml.safe_load((trained_run / "timing.yml").read_text())["timesteps"] >= 256
+
+
+def test_training_help_documents_every_argument() -> None:
+    out = run("-m", "train.ppo", "--help").stdout
+    for flag in ("--total-timesteps", "--vec-env", "--torch-threads", "--eval-freq", "--overrides"):
+        assert flag in out
+    assert "Torch threads" in out
+
+
+def test_unknown_hyperparameter_override_is_refused() -> None:
+    result = subprocess.run([sys.executable, "-m", "train.ppo", "--overrides", "no_such=1"], cwd=REPO,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode != 0 and "unknown hyperparameter 'no_such'" in result.stderr
+
+
+def test_evaluation_cli_writes_report_plots_videos_and_is_deterministic(trained_run: Path, tmp_path: Path) -> None:
+    scenarios = tmp_path / "set.json"
+    save(draw_set("mixed", 3, 7), scenarios)
+    reports = []
+    for out in (tmp_path / "a", tmp_path / "b"):
+        stdout = run("-m", "snake_avoid.evaluation", "--policies", "no_switch", "handtuned", f"ppo:{trained_run}",
+                     "--scenarios", str(scenarios), "--out", str(out), "--videos", "1").stdout
+        assert "95% CI" in stdout and "handtuned" in stdout
+        reports.append((out / "report.json").read_text())
+        for name in ("trajectories.png", "success_vs_size.png", "videos/no_switch_0.gif"):
+            assert (out / name).stat().st_size > 1000, name
+    assert reports[0] == reports[1]
+    report = json.loads(reports[0])
+    assert report["scenarios"] == 3
+    for summary in report["policies"].values():
+        lo, hi = summary["success_ci95"]
+        assert 0.0 <= lo <= summary["success_rate"] <= hi <= 1.0
+        assert summary["contact_rate"] + summary["success_rate"] <= 1.0 + 1e-12
+
+
+def test_wilson_interval_matches_known_values() -> None:
+    lo, hi = wilson(8, 10)
+    assert abs(lo - 0.4902) < 1e-3 and abs(hi - 0.9433) < 1e-3
+    assert wilson(0, 5)[0] == 0.0 and wilson(5, 5)[1] == 1.0
+
+
+def test_planner_passes_where_the_nominal_gait_collides() -> None:
+    # A box near the course line that the nominal gait hits at this phase (first of draw_set("open", 12, 5)).
+    scenario = Scenario.from_dict({"phase": 5.057982542713582, "obstacles": [
+        {"shape": "rect", "x": -0.3265671338005489, "y": 8.423822369209482, "width": 0.500060966061699, "depth": 0.34853763214349076}]})
+    env = gym.make("SnakeAvoid-v0")
+    assert not run_episode(env, NoSwitch(), scenario).success
+    planned = run_episode(env, Planner(PlannerBudget(random=48, refine=16, keep=4)), scenario)
+    assert planned.success and planned.min_clearance > 0
+
+
+def test_tuned_handtuned_constants_record_their_command() -> None:
+    record = json.loads(HANDTUNED_FILE.read_text())
+    assert record["command"].startswith("python -m train.tune_handtuned")
+    assert set(record["constants"]) == {"w", "L", "trigger"}
