@@ -72,7 +72,7 @@ pub struct ControllerParams {
     /// Joint-torque limit, N m: each u_i is clipped to [-limit, limit]. None (default): no limit.
     pub torque_limit: Option<f64>,
     /// Smallest singular value of B, 1: below it the configuration counts as singular and the
-    /// step fails. Default 1e-3.
+    /// step fails. Allowed [1e-12, 1]. Default 1e-3.
     pub min_singular_value: f64,
 }
 
@@ -100,7 +100,8 @@ impl ControllerParams {
         if let Some(limit) = self.torque_limit {
             check_positive("torque_limit", limit, 1e9)?;
         }
-        check_range("min_singular_value", self.min_singular_value, 0.0, 1.0)?;
+        // A zero threshold would let a singular B through to NaN torques.
+        check_range("min_singular_value", self.min_singular_value, 1e-12, 1.0)?;
         Ok(())
     }
 }

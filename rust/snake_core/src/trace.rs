@@ -320,7 +320,14 @@ impl Trace {
             eta = (eta - g / dg).clamp(eta_from, eta_to);
         }
         let x = self.position(eta);
-        best.min(((x[0] - point[0]).powi(2) + (x[1] - point[1]).powi(2)).sqrt())
+        let refined = ((x[0] - point[0]).powi(2) + (x[1] - point[1]).powi(2)).sqrt();
+        // The chords cut inside bends, so only the refined point is on the curve; keep the
+        // chord estimate only if Newton wandered off (never seen, but cheap to guard).
+        if refined <= best + 1e-3 {
+            refined
+        } else {
+            best
+        }
     }
 }
 

@@ -928,7 +928,6 @@ fn steady_body_pose_is_kinematic() {
 
 /// DESIGN.md section 3: so is the gap to the trace (Simulator::trace_gaps).
 #[test]
-#[ignore = "known bug: Trace::distance is off by up to 2e-5 m inside a bend (see trace_distance_is_exact_on_both_sides_of_a_bend)"]
 fn trace_gap_is_kinematic() {
     let (_, gap) = kinematic_differences(true);
     assert!(gap < 1e-6, "gaps: {gap:e}");
@@ -937,7 +936,6 @@ fn trace_gap_is_kinematic() {
 /// Distance to a curve, as trace_gaps measures it (DESIGN.md section 3): a point 0.1 m off the
 /// designed trace along its normal, inside or outside the bend (radius >= 2 m), is 0.1 m from it.
 #[test]
-#[ignore = "known bug: Trace::distance returns the chord distance, short by up to the sagitta 2e-5 m, inside a bend"]
 fn trace_distance_is_exact_on_both_sides_of_a_bend() {
     let trace = default_sim().trace().clone();
     let mut worst = [0.0f64; 2];
@@ -1015,7 +1013,6 @@ fn nearly_straight_body_is_a_singular_input() {
 /// allowed): an exactly straight body (w = 1e-300) must still fail clearly, not hand out NaN
 /// torques; rejecting the zero threshold as a parameter would be a fix too.
 #[test]
-#[ignore = "known bug: with min_singular_value = 0 a straight body gives NaN torques from diagnostics()"]
 fn straight_body_without_a_threshold_never_yields_nan_torques() {
     let ctrl = ControllerParams {
         min_singular_value: 0.0,

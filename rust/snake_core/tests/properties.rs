@@ -347,7 +347,7 @@ fn fields() -> Vec<Field> {
         f("torque_limit", 0.0, true, 1e9, |p, x| {
             p.ctrl.torque_limit = Some(x)
         }),
-        f("min_singular_value", 0.0, false, 1.0, |p, x| {
+        f("min_singular_value", 1e-12, false, 1.0, |p, x| {
             p.ctrl.min_singular_value = x
         }),
         f("dt", 1e-6, false, 0.1, |p, x| p.integ.dt = x),
