@@ -1,0 +1,37 @@
+args:
+  env_id: SnakeAvoid-v0
+  exp_name: ship
+  seed: 1
+  total_timesteps: 1500000
+  scenario_family: mixed
+  vec_env: native
+  n_envs: null
+  num_threads: 2
+  torch_threads: 1
+  eval_freq: 100000
+  eval_episodes: 64
+  runs_dir: runs
+  hyperparams: /work/main/train/hyperparams.yml
+  progress_bar: false
+  device: cpu
+  overrides: []
+hyperparams:
+  n_envs: 16
+  n_steps: 128
+  batch_size: 512
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  learning_rate: 0.0003
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  normalize_observations: true
+  normalize_rewards: false
+  net_arch:
+  - 128
+  - 128
+  log_std_init: -0.5
+command: python -m train.ppo --total-timesteps 1500000 --eval-freq 100000 --exp-name
+  ship --no-progress-bar
