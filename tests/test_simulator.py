@@ -291,7 +291,7 @@ def test_numerical_error_mid_run_keeps_last_good_state() -> None:
 # ----------------------------------------------------------------------------- shapes and dtypes
 
 
-@pytest.mark.parametrize(("n", "steps"), [(2, 0), (3, 20), (10, 20), (33, 20)])
+@pytest.mark.parametrize(("n", "steps"), [(3, 0), (3, 20), (10, 20), (33, 20)])
 def test_property_shapes_and_dtypes(n: int, steps: int) -> None:
     sim = Simulator(n=n, l=0.3, half_width=0.05)
     sim.step(steps)

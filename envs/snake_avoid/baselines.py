@@ -25,7 +25,16 @@ from snake_avoid import _core
 from snake_avoid.env import SnakeAvoidEnv
 
 NO_SWITCH = np.array([0.0, 0.0, -1.0], dtype=np.float32)
-HANDTUNED_FILE = Path(__file__).resolve().parents[2] / "train" / "policies" / "handtuned.json"
+def repo_file(relative: str) -> Path:
+    """A file of the repository checkout (train/policies/...): looked up in the working directory
+    first, then beside the package's source tree (editable installs)."""
+    for root in (Path.cwd(), Path(__file__).resolve().parents[2]):
+        if (root / relative).exists():
+            return root / relative
+    return Path.cwd() / relative
+
+
+HANDTUNED_FILE = repo_file("train/policies/handtuned.json")
 #: Constants used when the tuned file is not available (the values the tuning script chose).
 HANDTUNED_DEFAULT = {"w": 0.9, "L": 2.5, "trigger": 2.0}
 

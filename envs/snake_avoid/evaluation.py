@@ -28,7 +28,7 @@ from snake_avoid import baselines
 from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.scenarios import FAMILIES, Scenario, draw_set, load
 
-SHIPPED_POLICY = Path(__file__).resolve().parents[2] / "train" / "policies" / "ppo"
+SHIPPED_POLICY = baselines.repo_file("train/policies/ppo")
 #: Held-out evaluation seed: never used for training (seeds 1..16 + resets) or tuning (123).
 DEFAULT_SEED = 20261213
 
