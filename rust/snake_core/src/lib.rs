@@ -19,6 +19,7 @@ pub mod controller;
 pub mod dynamics;
 pub mod env;
 pub mod error;
+pub mod fastmath;
 pub mod geometry;
 pub mod params;
 pub mod render;
