@@ -4,8 +4,9 @@
 //! driven to zero by imposing linear error dynamics on them; the desired accelerations are
 //! mapped to joint torques with the minimum-norm solution u = B^T (B B^T)^-1 K (eq. 11).
 
-use crate::dynamics::{solve2, Scratch, Terms, Vec2};
+use crate::dynamics::{solve2, Links, Scratch, Terms, Vec2};
 use crate::error::{SimError, SimResult};
+use crate::fastmath::{self, F2};
 use crate::params::ControllerParams;
 use crate::trace::Serpenoid;
 
@@ -37,8 +38,102 @@ pub fn control(
     terms: &Terms,
     s: &mut Scratch,
 ) -> SimResult<ControlOutput> {
+    let phase = fastmath::sin_cos(gait.k * eta_1 + gait.psi);
+    let (out, y) = plan(ctrl, l, t, theta_1, eta_1, nu, gait, phase, terms)?;
+    let limit = ctrl.torque_limit.unwrap_or(f64::INFINITY);
+    for i in 0..s.torque.len() {
+        s.torque[i] = torque(s.b_column(i), y, limit);
+    }
+    Ok(out)
+}
+
+/// Sums over the joints and links that the right-hand side needs besides the torques.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct JointSums {
+    /// Generalized force B u.
+    pub force: Vec2,
+    /// Input power sum u_i phidot_i, W.
+    pub input_power: f64,
+    /// Sum |u_i phidot_i|, W.
+    pub abs_power: f64,
+}
+
+/// [`control`] (the same torques, bit for bit, in `s.torque`) fused with the joint loop of the
+/// right-hand side: B u and the input powers, in one pass. `phase` is
+/// `fastmath::sin_cos(gait.k * eta_1 + gait.psi)`, computed by the caller.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn control_with_sums(
+    ctrl: &ControllerParams,
+    l: f64,
+    t: f64,
+    theta_1: f64,
+    eta_1: f64,
+    nu: Vec2,
+    gait: &Serpenoid,
+    phase: (f64, f64),
+    terms: &Terms,
+    k: &mut Links<'_>,
+) -> SimResult<(ControlOutput, JointSums)> {
+    let (out, y) = plan(ctrl, l, t, theta_1, eta_1, nu, gait, phase, terms)?;
+    let limit = ctrl.torque_limit.unwrap_or(f64::INFINITY);
+    let n = k.b.len();
+    let (b, w) = (&k.b[..n], &k.w[..n]);
+    let torques = &mut k.torque[..n - 1];
+    let yv = F2::from_array(y);
+    let mut force = F2::splat(0.0);
+    let (mut p_in, mut p_abs) = (0.0, 0.0);
+    let mut b_i = F2::from_array(b[0]);
+    for ((b_next, ww), u_out) in b[1..].iter().zip(w.windows(2)).zip(torques.iter_mut()) {
+        let b_next = F2::from_array(*b_next);
+        let col = b_i - b_next;
+        let dot = col * yv;
+        let u = (dot.lo() + dot.hi()).clamp(-limit, limit);
+        *u_out = u;
+        force = force + col * F2::splat(u);
+        let p = u * (ww[0] - ww[1]);
+        p_in += p;
+        p_abs += p.abs();
+        b_i = b_next;
+    }
+    Ok((out, JointSums { force: force.to_array(), input_power: p_in, abs_power: p_abs }))
+}
+
+/// The exact test sigma_min >= threshold, for when the cheap one is not sure.
+#[cold]
+#[inline(never)]
+fn check_singular_value(terms: &Terms, threshold: f64, t: f64) -> SimResult<()> {
+    let sigma_min = terms.sigma_min();
+    if sigma_min >= threshold {
+        Ok(())
+    } else {
+        Err(SimError::SingularInput { t, sigma_min, threshold })
+    }
+}
+
+/// u_i = clamp(col_i . y), y = (B B^T)^-1 K.
+#[inline(always)]
+fn torque(col: Vec2, y: Vec2, limit: f64) -> f64 {
+    (col[0] * y[0] + col[1] * y[1]).clamp(-limit, limit)
+}
+
+/// Everything but the torques: the controller's outputs and y = (B B^T)^-1 K.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn plan(
+    ctrl: &ControllerParams,
+    l: f64,
+    t: f64,
+    theta_1: f64,
+    eta_1: f64,
+    nu: Vec2,
+    gait: &Serpenoid,
+    (sn, cs): (f64, f64),
+    terms: &Terms,
+) -> SimResult<(ControlOutput, Vec2)> {
     let [v, omega] = nu;
-    let (theta_d, dtheta_d, ddtheta_d) = gait.angle_derivs(eta_1);
+    // gait.angle_derivs(eta_1), from (sn, cs) = sin_cos(k eta_1 + psi).
+    let (theta_d, dtheta_d, ddtheta_d) = (gait.w * sn, gait.w * gait.k * cs, -gait.w * gait.k * gait.k * sn);
     let f1 = l * (theta_1 - theta_d); // paper eq. 5
     let f1_rate = l * (omega - dtheta_d * v); // paper eq. 7, first line
     let gamma = ctrl.speed * t;
@@ -49,10 +144,12 @@ pub fn control(
     let omegadot_d = dtheta_d * vdot_d + ddtheta_d * v * v - (ctrl.alpha * f1_rate + ctrl.beta * f1) / l;
     let nudot_desired = [vdot_d, omegadot_d];
 
-    let sigma_min = terms.sigma_min();
-    if !(sigma_min >= ctrl.min_singular_value) {
-        return Err(SimError::SingularInput { t, sigma_min, threshold: ctrl.min_singular_value });
+    // The cheap test settles nearly every call; sigma_min itself is only needed for the output
+    // (and is dropped by the optimizer when that is unused, as in the integrator).
+    if !terms.sigma_min_surely_at_least(ctrl.min_singular_value) {
+        check_singular_value(terms, ctrl.min_singular_value, t)?;
     }
+    let sigma_min = terms.sigma_min();
     // K = M nudot_d + h + D nu (eq. 11, misprint 4), then u = B^T (B B^T)^-1 K.
     let mm = &terms.mass;
     let dd = &terms.damping;
@@ -61,10 +158,5 @@ pub fn control(
         mm[1][0] * vdot_d + mm[1][1] * omegadot_d + terms.bias[1] + dd[1][0] * v + dd[1][1] * omega,
     ];
     let y = solve2(&terms.gram, k);
-    let limit = ctrl.torque_limit.unwrap_or(f64::INFINITY);
-    for i in 0..s.torque.len() {
-        let col = s.b_column(i);
-        s.torque[i] = (col[0] * y[0] + col[1] * y[1]).clamp(-limit, limit);
-    }
-    Ok(ControlOutput { nudot_desired, f1, f1_rate, f2, f2_rate, sigma_min })
+    Ok((ControlOutput { nudot_desired, f1, f1_rate, f2, f2_rate, sigma_min }, y))
 }

@@ -7,9 +7,10 @@
 //! when eta_1 reaches its switch point: the step is split there (the crossing located by two
 //! secant corrections), so no RK4 stage straddles a change of the desired trace.
 
-use crate::controller::{control, ControlOutput};
-use crate::dynamics::{accelerations, evaluate, generalized_force, kinetic_energy, Scratch, Terms};
+use crate::controller::{control_with_sums, ControlOutput};
+use crate::dynamics::{accelerations, evaluate_links, kinetic_energy, Links, Scratch, Terms};
 use crate::error::{check_range, SimError, SimResult};
+use crate::fastmath::{self, NearRef};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::trace::{Serpenoid, SwitchRule, Trace};
 
@@ -59,34 +60,63 @@ impl Model {
         s: &mut Scratch,
         dy: &mut [f64],
     ) -> SimResult<(ControlOutput, Terms)> {
+        self.rhs(t, y, gait, s, dy)
+    }
+
+    #[inline(always)]
+    fn rhs(
+        &self,
+        t: f64,
+        y: &[f64],
+        gait: &Serpenoid,
+        s: &mut Scratch,
+        dy: &mut [f64],
+    ) -> SimResult<(ControlOutput, Terms)> {
         let n = self.robot.n;
-        let nu = [y[V], y[OMEGA]];
+        let mut k = s.links(n);
         let theta = &y[THETA..THETA + n];
-        let terms = evaluate(&self.robot, self.inertia, theta, nu, s);
-        let out = control(&self.ctrl, self.robot.l, t, theta[0], y[ETA], nu, gait, &terms, s)?;
-        let nudot = accelerations(&terms, nu, generalized_force(s));
-        let (mut p_in, mut p_abs) = (0.0, 0.0);
-        for (i, u) in s.torque.iter().enumerate() {
-            let p = u * s.joint_rate(i);
-            p_in += p;
-            p_abs += p.abs();
+        let phase = fastmath::sin_cos_into_and(theta, phase_arg(gait, y), k.sin, k.cos);
+        self.rhs_filled(t, y, gait, phase, &mut k, dy)
+    }
+
+    /// The right-hand side with `k.sin`, `k.cos` already filled for y's angles and `phase` =
+    /// sin_cos of [`phase_arg`] (the controller's).
+    #[inline(always)]
+    fn rhs_filled(
+        &self,
+        t: f64,
+        y: &[f64],
+        gait: &Serpenoid,
+        phase: (f64, f64),
+        k: &mut Links<'_>,
+        dy: &mut [f64],
+    ) -> SimResult<(ControlOutput, Terms)> {
+        let n = k.sin.len();
+        let robot = &self.robot;
+        let (y, dy) = (&y[..THETA + n], &mut dy[..THETA + n]);
+        let nu = [y[V], y[OMEGA]];
+        let (terms, dissipated_power) = evaluate_links(robot, self.inertia, nu, k);
+        let (out, sums) = control_with_sums(&self.ctrl, robot.l, t, y[THETA], y[ETA], nu, gait, phase, &terms, k)?;
+        let nudot = accelerations(&terms, nu, sums.force);
+        for (d, &w) in dy[THETA..].iter_mut().zip(&*k.w) {
+            *d = w;
         }
-        let mut p_diss = 0.0;
-        for i in 0..n {
-            let (v_i, w_i) = (s.wheel_speed[i], s.link_rate[i]);
-            p_diss += self.robot.c_t * v_i * v_i + self.robot.c_r * w_i * w_i;
-            dy[THETA + i] = w_i;
-        }
-        dy[X] = nu[0] * s.sin_theta[0];
-        dy[Y] = nu[0] * s.cos_theta[0];
+        dy[X] = nu[0] * k.sin[0];
+        dy[Y] = nu[0] * k.cos[0];
         dy[ETA] = nu[0];
         dy[V] = nudot[0];
         dy[OMEGA] = nudot[1];
-        dy[WORK_IN] = p_in;
-        dy[WORK_ABS] = p_abs;
-        dy[WORK_DISS] = p_diss;
+        dy[WORK_IN] = sums.input_power;
+        dy[WORK_ABS] = sums.abs_power;
+        dy[WORK_DISS] = dissipated_power;
         Ok((out, terms))
     }
+}
+
+/// The argument k eta_1 + psi of the desired head angle theta_d = w sin(.) at state y.
+#[inline(always)]
+fn phase_arg(gait: &Serpenoid, y: &[f64]) -> f64 {
+    gait.k * y[ETA] + gait.psi
 }
 
 /// RK4 stage buffers, reused across steps.
@@ -94,14 +124,34 @@ impl Model {
 struct Rk4 {
     k: [Vec<f64>; 4],
     stage: Vec<f64>,
+    /// sin and cos of the angles of the later stages. Those of the first stage stay in the
+    /// scratch, and the later stages, whose angles differ from the first's by milliradians, get
+    /// theirs from them by the angle sum (`fastmath::sin_cos_near_into_and`).
+    trig: [Vec<f64>; 2],
+}
+
+/// `out = y + h k`, element by element.
+#[inline(always)]
+fn axpy(out: &mut [f64], y: &[f64], h: f64, k: &[f64]) {
+    for ((o, &y), &k) in out.iter_mut().zip(y).zip(k) {
+        *o = y + h * k;
+    }
 }
 
 impl Rk4 {
     fn new(len: usize) -> Self {
-        Self { k: std::array::from_fn(|_| vec![0.0; len]), stage: vec![0.0; len] }
+        let links = len - THETA;
+        Self {
+            k: std::array::from_fn(|_| vec![0.0; len]),
+            stage: vec![0.0; len],
+            trig: std::array::from_fn(|_| vec![0.0; links]),
+        }
     }
 
     /// One classical RK4 step of size h from (t, y) into `out`.
+    ///
+    /// On x86_64 CPUs with AVX2 the same code runs compiled for AVX2 (three-operand and wider
+    /// vector instructions; no FMA contraction, so the results are bit for bit the same).
     #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
@@ -113,25 +163,103 @@ impl Rk4 {
         h: f64,
         out: &mut [f64],
     ) -> SimResult<()> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2, checked just above.
+                return unsafe { self.step_avx2(model, gait, s, t, y, h, out) };
+            }
+        }
+        self.step_portable(model, gait, s, t, y, h, out)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn step_avx2(
+        &mut self,
+        model: &Model,
+        gait: &Serpenoid,
+        s: &mut Scratch,
+        t: f64,
+        y: &[f64],
+        h: f64,
+        out: &mut [f64],
+    ) -> SimResult<()> {
+        self.step_body(model, gait, s, t, y, h, out)
+    }
+
+    #[inline(never)]
+    #[allow(clippy::too_many_arguments)]
+    fn step_portable(
+        &mut self,
+        model: &Model,
+        gait: &Serpenoid,
+        s: &mut Scratch,
+        t: f64,
+        y: &[f64],
+        h: f64,
+        out: &mut [f64],
+    ) -> SimResult<()> {
+        self.step_body(model, gait, s, t, y, h, out)
+    }
+
+    /// The four stages as a loop, so that the inlined right-hand side appears once.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn step_body(
+        &mut self,
+        model: &Model,
+        gait: &Serpenoid,
+        s: &mut Scratch,
+        t: f64,
+        y: &[f64],
+        h: f64,
+        out: &mut [f64],
+    ) -> SimResult<()> {
+        /// Stage offsets: k1 at t, k2 and k3 at t + h/2, k4 at t + h.
+        const C: [f64; 4] = [0.0, 0.5, 0.5, 1.0];
+        let len = y.len();
+        let n = len - THETA;
+        // Every buffer as a slice of its final length, once.
+        let (y, out, stage) = (&y[..len], &mut out[..len], &mut self.stage[..len]);
         let [k1, k2, k3, k4] = &mut self.k;
-        let stage = &mut self.stage;
-        model.derivative(t, y, gait, s, k1)?;
-        for i in 0..y.len() {
-            stage[i] = y[i] + 0.5 * h * k1[i];
+        let mut ks = [&mut k1[..len], &mut k2[..len], &mut k3[..len], &mut k4[..len]];
+        let mut links = s.links(n);
+        let [sin_b, cos_b] = &mut self.trig;
+        let (mut sin_b, mut cos_b) = (&mut sin_b[..n], &mut cos_b[..n]);
+        let (theta0, arg0) = (&y[THETA..], phase_arg(gait, y));
+        let mut phase0 = (0.0, 1.0);
+        for (st, &c) in C.iter().enumerate() {
+            let (done, rest) = ks.split_at_mut(st);
+            let k_out = &mut *rest[0];
+            if st == 0 {
+                phase0 = fastmath::sin_cos_into_and(theta0, arg0, links.sin, links.cos);
+                model.rhs_filled(t, y, gait, phase0, &mut links, k_out)?;
+                // From now on the scratch keeps the first stage's sines and cosines and the
+                // stages write theirs to the other buffers.
+                std::mem::swap(&mut links.sin, &mut sin_b);
+                std::mem::swap(&mut links.cos, &mut cos_b);
+            } else {
+                axpy(stage, y, c * h, done[st - 1]);
+                let (theta, arg) = (&stage[THETA..], phase_arg(gait, stage));
+                let r = NearRef { x: theta0, sin: sin_b, cos: cos_b, extra: arg0, extra_sin_cos: phase0 };
+                let phase = match fastmath::sin_cos_near_into_and(theta, arg, r, links.sin, links.cos) {
+                    Some(phase) => phase,
+                    None => fastmath::sin_cos_into_and(theta, arg, links.sin, links.cos),
+                };
+                model.rhs_filled(t + c * h, stage, gait, phase, &mut links, k_out)?;
+            }
         }
-        model.derivative(t + 0.5 * h, stage, gait, s, k2)?;
-        for i in 0..y.len() {
-            stage[i] = y[i] + 0.5 * h * k2[i];
+        let [k1, k2, k3, k4] = ks;
+        let (k1, k2, k3, k4) = (&*k1, &*k2, &*k3, &*k4);
+        let h6 = h / 6.0;
+        let mut finite = true;
+        for ((((o, &y), &k1), &k2), (&k3, &k4)) in out.iter_mut().zip(y).zip(k1).zip(k2).zip(k3.iter().zip(k4)) {
+            *o = y + h6 * (k1 + 2.0 * (k2 + k3) + k4);
+            finite &= o.is_finite();
         }
-        model.derivative(t + 0.5 * h, stage, gait, s, k3)?;
-        for i in 0..y.len() {
-            stage[i] = y[i] + h * k3[i];
-        }
-        model.derivative(t + h, stage, gait, s, k4)?;
-        for i in 0..y.len() {
-            out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
-        if out.iter().all(|v| v.is_finite()) {
+        if finite {
             Ok(())
         } else {
             Err(SimError::NonFinite { t: t + h, what: "state after an RK4 step" })
@@ -519,4 +647,47 @@ fn steady_body_angles(robot: &RobotParams, gait: &Serpenoid, theta: &mut [f64]) 
         theta[0] = gait.angle(s);
     }
     theta[0] = gait.angle(0.0);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The AVX2 build of the RK4 step and the portable one give the same bits.
+    #[test]
+    fn rk4_step_is_the_same_on_every_code_path() {
+        let robot = RobotParams { n: 13, ..RobotParams::default() };
+        let ctrl = ControllerParams { speed: 1.0, torque_limit: Some(3.0), ..ControllerParams::default() };
+        let gait = Gait { w: 1.0, quarter_length: 1.5 };
+        let mut sim = Simulator::new(robot, ctrl, IntegrationParams::default(), gait, 0.3, [0.0, 0.0]).unwrap();
+        sim.request_switch(Gait::default(), 1.0, SwitchRule::Naive, Infeasible::Reject).unwrap();
+        for _ in 0..400 {
+            let serp = sim.gait();
+            let run = |avx2: bool| {
+                let (mut rk, mut s, mut out) = (sim.rk.clone(), sim.scratch.clone(), vec![0.0; sim.state.len()]);
+                let r = if avx2 {
+                    #[cfg(target_arch = "x86_64")]
+                    {
+                        if !std::is_x86_feature_detected!("avx2") {
+                            return None;
+                        }
+                        // SAFETY: AVX2 is available, checked above.
+                        unsafe { rk.step_avx2(&sim.model, &serp, &mut s, sim.t, &sim.state, sim.dt, &mut out) }
+                    }
+                    #[cfg(not(target_arch = "x86_64"))]
+                    return None;
+                } else {
+                    rk.step_portable(&sim.model, &serp, &mut s, sim.t, &sim.state, sim.dt, &mut out)
+                };
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                Some((r, bits(&out), bits(&s.torque), bits(&s.sin_theta), bits(&s.link_rate)))
+            };
+            let portable = run(false).unwrap();
+            if let Some(avx2) = run(true) {
+                assert_eq!(portable, avx2, "t = {}", sim.t);
+            }
+            sim.step().unwrap();
+        }
+        assert_eq!(sim.trace().segments().len(), 2, "the switch fired");
+    }
 }
