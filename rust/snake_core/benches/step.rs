@@ -164,9 +164,8 @@ fn batch_step(c: &mut Criterion) {
             group.throughput(Throughput::Elements(count as u64));
             let id = BenchmarkId::new(format!("threads{threads}"), count);
             group.bench_function(id, |b| {
-                let envs: Vec<Env> = (0..count)
-                    .map(|i| Env::new(cfg, env_scenario(), 0.1 * i as f64).expect("env"))
-                    .collect();
+                let envs: Vec<Env> =
+                    (0..count).map(|i| Env::new(cfg, env_scenario(), 0.1 * i as f64).expect("env")).collect();
                 let mut batch = BatchEnv::new(envs, threads).expect("batch");
                 let commands = vec![Command::Step(NO_SWITCH); count];
                 let mut obs = vec![0.0f32; count * OBS_DIM];
@@ -192,15 +191,27 @@ fn batch_step(c: &mut Criterion) {
     group.finish();
 }
 
-/// Plain steps for instruction counting (see the module docs).
+/// CPU time this thread has run, ns (Linux schedstat; None elsewhere). Unlike wall time it
+/// barely depends on how busy the machine is.
+fn thread_cpu_ns() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    text.split_whitespace().next()?.parse().ok()
+}
+
+/// Plain steps for instruction counting (see the module docs); also prints the CPU time per step.
 fn count_steps(steps: u64) {
     let n = std::env::var("SNAKE_BENCH_N").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
     let mut sim = simulator(n);
+    let start = thread_cpu_ns();
     for _ in 0..steps {
         sim.step().expect("step");
     }
+    let cpu = thread_cpu_ns().zip(start).map(|(b, a)| (b - a) as f64 / steps.max(1) as f64);
     let checksum: f64 = sim.state().iter().sum();
     println!("n = {n}, {steps} steps, state checksum {checksum:.17e}");
+    if let Some(ns) = cpu {
+        println!("thread CPU time {ns:.1} ns/step");
+    }
 }
 
 fn main() {

@@ -1,0 +1,99 @@
+//! The hot path allocates nothing: `Simulator::step` without a pending switch and `Env::step`
+//! with an action that does not switch, counted by a global allocator (per thread, so that tests
+//! running in parallel do not disturb each other).
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+use snake_core::env::{Env, EnvConfig};
+use snake_core::geometry::{Obstacle, Scenario, Shape};
+use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator};
+
+struct Counting;
+
+thread_local! {
+    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+}
+
+fn count() {
+    // try_with: the thread's counter may already be gone while the thread shuts down.
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+// SAFETY: every call is forwarded to the system allocator unchanged.
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        count();
+        unsafe { System.alloc_zeroed(layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        count();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations made by this thread while running `f`.
+fn allocations_in(f: impl FnOnce()) -> u64 {
+    let before = ALLOCATIONS.with(Cell::get);
+    f();
+    ALLOCATIONS.with(Cell::get) - before
+}
+
+#[test]
+fn the_counter_sees_allocations() {
+    assert!(allocations_in(|| drop(std::hint::black_box(vec![1u8; 16]))) >= 1);
+}
+
+#[test]
+fn simulator_steps_do_not_allocate() {
+    for n in [4, 5, 10, 40] {
+        let robot = RobotParams { n, ..RobotParams::default() };
+        let ctrl = ControllerParams { torque_limit: Some(5.0), ..ControllerParams::default() };
+        let mut sim =
+            Simulator::new(robot, ctrl, IntegrationParams::default(), Gait::default(), 0.4, [0.0, 0.0]).unwrap();
+        assert!(sim.pending_switch().is_none());
+        let count = allocations_in(|| {
+            for _ in 0..1000 {
+                sim.step().unwrap_or_else(|e| panic!("n = {n}: {e}"));
+            }
+        });
+        assert_eq!(count, 0, "n = {n}: {count} allocations in 1000 steps");
+    }
+}
+
+#[test]
+fn env_steps_without_a_switch_do_not_allocate() {
+    // A corridor with obstacles beside the course, clear of the nominal gait.
+    let obstacles = (0..8)
+        .map(|i| {
+            let side = if i % 2 == 0 { 1.0 } else { -1.0 };
+            let center = [side * 2.3, -5.0 + 10.0 * i as f64];
+            let shape = if i % 3 == 0 { Shape::Circle { radius: 0.4 } } else { Shape::Rect { width: 0.6, depth: 0.8 } };
+            Obstacle { center, shape }
+        })
+        .collect();
+    let scenario = Scenario::new(Some(3.0), obstacles).unwrap();
+    let mut env = Env::new(EnvConfig::default(), scenario, 0.0).unwrap();
+    let no_switch = [0.0, 0.0, -1.0];
+    let mut infos = Vec::with_capacity(20);
+    let count = allocations_in(|| {
+        for _ in 0..20 {
+            infos.push(env.step(no_switch).unwrap());
+        }
+    });
+    for info in &infos {
+        assert!(!info.switch_requested && !info.contact && !info.numerical_failure, "{info:?}");
+    }
+    assert!(!infos.iter().any(|i| i.terminated), "the episode should still be running");
+    assert_eq!(count, 0, "{count} allocations in 20 env steps (2000 RK4 steps)");
+}
