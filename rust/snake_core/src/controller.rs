@@ -4,9 +4,9 @@
 //! driven to zero by imposing linear error dynamics on them; the desired accelerations are
 //! mapped to joint torques with the minimum-norm solution u = B^T (B B^T)^-1 K (eq. 11).
 
-use crate::dynamics::{solve2, Links, Scratch, Terms, Vec2};
+use crate::dynamics::{solve2, Links, Mat2, Scratch, Terms, Vec2};
 use crate::error::{SimError, SimResult};
-use crate::fastmath::{self, F2};
+use crate::fastmath::{self, MulAdd, F2};
 use crate::params::ControllerParams;
 use crate::trace::Serpenoid;
 
@@ -63,7 +63,7 @@ pub struct JointSums {
 /// `fastmath::sin_cos(gait.k * eta_1 + gait.psi)`, computed by the caller.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn control_with_sums(
+pub(crate) fn control_with_sums<M: MulAdd>(
     ctrl: &ControllerParams,
     l: f64,
     t: f64,
@@ -90,7 +90,7 @@ pub(crate) fn control_with_sums(
         let dot = col * yv;
         let u = (dot.lo() + dot.hi()).clamp(-limit, limit);
         *u_out = u;
-        force = force + col * F2::splat(u);
+        force = M::mul_add2(col, F2::splat(u), force);
         let p = u * (ww[0] - ww[1]);
         p_in += p;
         p_abs += p.abs();
@@ -102,8 +102,8 @@ pub(crate) fn control_with_sums(
 /// The exact test sigma_min >= threshold, for when the cheap one is not sure.
 #[cold]
 #[inline(never)]
-fn check_singular_value(terms: &Terms, threshold: f64, t: f64) -> SimResult<()> {
-    let sigma_min = terms.sigma_min();
+fn check_singular_value(gram: Mat2, threshold: f64, t: f64) -> SimResult<()> {
+    let sigma_min = Terms { gram, ..Terms::default() }.sigma_min();
     if sigma_min >= threshold {
         Ok(())
     } else {
@@ -147,7 +147,7 @@ fn plan(
     // The cheap test settles nearly every call; sigma_min itself is only needed for the output
     // (and is dropped by the optimizer when that is unused, as in the integrator).
     if !terms.sigma_min_surely_at_least(ctrl.min_singular_value) {
-        check_singular_value(terms, ctrl.min_singular_value, t)?;
+        check_singular_value(terms.gram, ctrl.min_singular_value, t)?;
     }
     let sigma_min = terms.sigma_min();
     // K = M nudot_d + h + D nu (eq. 11, misprint 4), then u = B^T (B B^T)^-1 K.

@@ -14,7 +14,7 @@
 //! in which the wheels' side forces and the joint reactions never appear. The pass allocates
 //! nothing: it writes into a [`Scratch`] sized once for n links.
 
-use crate::fastmath::{self, F2};
+use crate::fastmath::{self, MulAdd, Separate, F2};
 use crate::params::RobotParams;
 
 /// A 2-vector.
@@ -142,13 +142,18 @@ pub fn evaluate(robot: &RobotParams, inertia: f64, theta: &[f64], nu: Vec2, s: &
     assert!(theta.len() == robot.n, "{} angles for {} links", theta.len(), robot.n);
     let mut k = s.links(robot.n);
     fastmath::sin_cos_into(theta, k.sin, k.cos);
-    evaluate_links(robot, inertia, nu, &mut k).0
+    evaluate_links::<Separate>(robot, inertia, nu, &mut k).0
 }
 
 /// [`evaluate`] with `k.sin` and `k.cos` already filled, always inlined (the integrator's hot
 /// path); also returns the dissipated power sum c_t v_i^2 + c_r thetadot_i^2.
 #[inline(always)]
-pub(crate) fn evaluate_links(robot: &RobotParams, inertia: f64, nu: Vec2, k: &mut Links<'_>) -> (Terms, f64) {
+pub(crate) fn evaluate_links<M: MulAdd>(
+    robot: &RobotParams,
+    inertia: f64,
+    nu: Vec2,
+    k: &mut Links<'_>,
+) -> (Terms, f64) {
     let n = k.sin.len();
     let (l, m, j) = (robot.l, robot.m, inertia);
     let inv_l = 1.0 / l;
@@ -172,15 +177,15 @@ pub(crate) fn evaluate_links(robot: &RobotParams, inertia: f64, nu: Vec2, k: &mu
         *lane = [u0.to_array(), u1.to_array(), q.to_array(), w.to_array()];
         // phi_i = theta_i - theta_{i+1} from the products of the absolute sines and cosines:
         // (cos phi, sin phi) = (c_i c_j + s_i s_j, s_i c_j - c_i s_j).
-        let cs_phi = cs_i * F2::splat(cj) + sc_i * F2::splat(sj);
+        let cs_phi = M::mul_add2(cs_i, F2::splat(cj), sc_i * F2::splat(sj));
         // R x = k0 x_0 + k1 x_1 with k0 = (cos phi, sin phi / l), k1 = (l sin phi, -cos phi).
         let (k0, k1) = (cs_phi * scale0, cs_phi.swap() * scale1);
-        let un0 = k0 * u0.dup_lo() + k1 * u0.dup_hi();
-        let un1 = k0 * u1.dup_lo() + k1 * u1.dup_hi();
-        let wn = un0 * nu0 + un1 * nu1;
+        let un0 = M::mul_add2(k0, u0.dup_lo(), k1 * u0.dup_hi());
+        let un1 = M::mul_add2(k0, u1.dup_lo(), k1 * u1.dup_hi());
+        let wn = M::mul_add2(un0, nu0, un1 * nu1);
         // p_{i+1} = .. - l thetadot_{i+1} phidot_i, r_{i+1} = .. + v_{i+1} phidot_i / l.
         let phid = (w - wn).dup_hi();
-        q = k0 * q.dup_lo() + k1 * q.dup_hi() + phid * (wn.swap() * scale2);
+        q = M::mul_add2(phid, wn.swap() * scale2, M::mul_add2(k1, q.dup_hi(), k0 * q.dup_lo()));
         (u0, u1, w) = (un0, un1, wn);
         (cs_i, sc_i) = (F2::new(cj, sj), F2::new(sj, -cj));
     }
@@ -206,16 +211,16 @@ pub(crate) fn evaluate_links(robot: &RobotParams, inertia: f64, nu: Vec2, k: &mu
         let bb = u0.unpack_hi(u1);
         *b_i = bb.to_array();
         (*v_i, *w_i) = (w.lo(), w.hi());
-        sq0 = sq0 + u0 * u0;
-        x01 = x01 + u0 * u1;
-        sq1 = sq1 + u1 * u1;
-        pr0 = pr0 + u0 * q;
-        pr1 = pr1 + u1 * q;
-        diss = diss + coef * w * w;
+        sq0 = M::mul_add2(u0, u0, sq0);
+        x01 = M::mul_add2(u0, u1, x01);
+        sq1 = M::mul_add2(u1, u1, sq1);
+        pr0 = M::mul_add2(u0, q, pr0);
+        pr1 = M::mul_add2(u1, q, pr1);
+        diss = M::mul_add2(coef * w, w, diss);
         if i > 0 {
             let d = b_prev - bb;
-            gsq = gsq + d * d;
-            gx = gx + d * d.swap();
+            gsq = M::mul_add2(d, d, gsq);
+            gx = M::mul_add2(d, d.swap(), gx);
         }
         b_prev = bb;
     }

@@ -15,7 +15,9 @@
 //!   angles whose sines and cosines are known, by the angle sum: a few times cheaper, with an
 //!   absolute error below 3e-16 plus that of the references. The integrator uses it for the
 //!   later RK4 stages.
-//! - [`F2`]: two f64 lanes (SSE2 on x86_64), IEEE operation by operation.
+//! - [`F2`]: two f64 lanes (SSE2 on x86_64), IEEE operation by operation, and [`MulAdd`]: how
+//!   the hot loops evaluate a * b + c (two roundings everywhere, or fused where the integrator
+//!   runs its FMA build).
 
 // fdlibm's constants are kept digit for digit.
 #![allow(clippy::excessive_precision)]
@@ -238,22 +240,31 @@ const M5: f64 = -1.0 / 3_628_800.0;
 /// sum: sin x = s0 + (s0 (cos d - 1) + c0 sin d), d = x - x0. The second flag is false if
 /// |d| is out of range or not finite.
 #[inline(always)]
-fn near(x: f64, x0: f64, s0: f64, c0: f64) -> (f64, f64, bool) {
+fn near<M: MulAdd>(x: f64, x0: f64, s0: f64, c0: f64) -> (f64, f64, bool) {
     let d = x - x0;
     let z = d * d;
     let z2 = z * z;
     // Estrin's scheme: shorter dependency chains than Horner's.
-    let sd = d + d * z * ((N1 + z * N2) + z2 * (N3 + z * N4));
-    let cm = z * ((M1 + z * M2) + z2 * ((M3 + z * M4) + z2 * M5));
-    (s0 + (s0 * cm + c0 * sd), c0 + (c0 * cm - s0 * sd), d.abs() <= NEAR_RANGE)
+    let ps = M::mul_add(z2, M::mul_add(z, N4, N3), M::mul_add(z, N2, N1));
+    let sd = M::mul_add(d * z, ps, d);
+    let pc = M::mul_add(z2, M::mul_add(z2, M5, M::mul_add(z, M4, M3)), M::mul_add(z, M2, M1));
+    let cm = z * pc;
+    (s0 + M::mul_add(s0, cm, c0 * sd), c0 + M::mul_add(c0, cm, -(s0 * sd)), d.abs() <= NEAR_RANGE)
 }
 
 /// Four lanes of [`near`]; true if all are in range.
 #[inline(always)]
-fn near4(x: &[f64; 4], x0: &[f64; 4], s0: &[f64; 4], c0: &[f64; 4], sin: &mut [f64; 4], cos: &mut [f64; 4]) -> bool {
+fn near4<M: MulAdd>(
+    x: &[f64; 4],
+    x0: &[f64; 4],
+    s0: &[f64; 4],
+    c0: &[f64; 4],
+    sin: &mut [f64; 4],
+    cos: &mut [f64; 4],
+) -> bool {
     let mut ok = true;
     for k in 0..4 {
-        let (sk, ck, okk) = near(x[k], x0[k], s0[k], c0[k]);
+        let (sk, ck, okk) = near::<M>(x[k], x0[k], s0[k], c0[k]);
         (sin[k], cos[k]) = (sk, ck);
         ok &= okk;
     }
@@ -284,6 +295,18 @@ pub fn sin_cos_near_into_and(
     sin: &mut [f64],
     cos: &mut [f64],
 ) -> Option<(f64, f64)> {
+    sin_cos_near_into_and_with::<Separate>(x, extra, r, sin, cos)
+}
+
+/// [`sin_cos_near_into_and`] with the multiply-adds evaluated by `M`.
+#[inline(always)]
+pub(crate) fn sin_cos_near_into_and_with<M: MulAdd>(
+    x: &[f64],
+    extra: f64,
+    r: NearRef<'_>,
+    sin: &mut [f64],
+    cos: &mut [f64],
+) -> Option<(f64, f64)> {
     let n = x.len();
     let (x0, s0, c0) = (&r.x[..n], &r.sin[..n], &r.cos[..n]);
     let (sin, cos) = (&mut sin[..n], &mut cos[..n]);
@@ -295,7 +318,7 @@ pub fn sin_cos_near_into_and(
     for (((xc, rc), (sc0, cc0)), (sc, cc)) in args.zip(refs).zip(outs) {
         let arr = |v: &[f64]| [v[0], v[1], v[2], v[3]];
         let (mut s4, mut c4) = ([0.0; 4], [0.0; 4]);
-        ok &= near4(&arr(xc), &arr(rc), &arr(sc0), &arr(cc0), &mut s4, &mut c4);
+        ok &= near4::<M>(&arr(xc), &arr(rc), &arr(sc0), &arr(cc0), &mut s4, &mut c4);
         sc.copy_from_slice(&s4);
         cc.copy_from_slice(&c4);
     }
@@ -307,11 +330,11 @@ pub fn sin_cos_near_into_and(
             let k = n - 4;
             let arr = |v: &[f64]| [v[k], v[k + 1], v[k + 2], v[k + 3]];
             let (mut s4, mut c4) = ([0.0; 4], [0.0; 4]);
-            ok &= near4(&arr(x), &arr(x0), &arr(s0), &arr(c0), &mut s4, &mut c4);
+            ok &= near4::<M>(&arr(x), &arr(x0), &arr(s0), &arr(c0), &mut s4, &mut c4);
             sin[k..].copy_from_slice(&s4);
             cos[k..].copy_from_slice(&c4);
         }
-        let (se, ce, oke) = near(extra, r.extra, r.extra_sin_cos.0, r.extra_sin_cos.1);
+        let (se, ce, oke) = near::<M>(extra, r.extra, r.extra_sin_cos.0, r.extra_sin_cos.1);
         return (ok & oke).then_some((se, ce));
     }
     // Fewer than four angles: them and `extra` in one padded chunk.
@@ -327,7 +350,7 @@ pub fn sin_cos_near_into_and(
         }
     }
     let (mut so, mut co) = ([0.0; 4], [0.0; 4]);
-    ok &= near4(&x4, &r4, &s4, &c4, &mut so, &mut co);
+    ok &= near4::<M>(&x4, &r4, &s4, &c4, &mut so, &mut co);
     for k in 0..3 {
         if k < rest {
             (sin[full + k], cos[full + k]) = (so[k], co[k]);
@@ -347,6 +370,50 @@ fn std_sin_cos(x: f64) -> (f64, f64) {
 fn redo_slow(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
     for ((&xi, s), c) in x.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
         (*s, *c) = sin_cos(xi);
+    }
+}
+
+/// How the hot loops evaluate a * b + c. [`Separate`] rounds the product and then the sum, the
+/// same bits on every machine; `Fused` (x86_64, crate-internal) rounds once with the FMA
+/// instructions: fewer instructions, shorter dependency chains and at least as accurate, but
+/// the last bits differ from [`Separate`]'s. `Fused` may only run in code compiled with the
+/// `fma` target feature, behind a runtime check.
+pub trait MulAdd: Copy {
+    fn mul_add(a: f64, b: f64, c: f64) -> f64;
+    fn mul_add2(a: F2, b: F2, c: F2) -> F2;
+}
+
+/// a * b + c with two roundings.
+#[derive(Debug, Clone, Copy)]
+pub struct Separate;
+
+impl MulAdd for Separate {
+    #[inline(always)]
+    fn mul_add(a: f64, b: f64, c: f64) -> f64 {
+        a * b + c
+    }
+    #[inline(always)]
+    fn mul_add2(a: F2, b: F2, c: F2) -> F2 {
+        a * b + c
+    }
+}
+
+/// a * b + c with one rounding (FMA); only for code compiled with the `fma` feature.
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Fused;
+
+#[cfg(target_arch = "x86_64")]
+impl MulAdd for Fused {
+    #[inline(always)]
+    fn mul_add(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
+    #[inline(always)]
+    fn mul_add2(a: F2, b: F2, c: F2) -> F2 {
+        // SAFETY: only reached from functions compiled with the `fma` target feature, which run
+        // after a runtime check that the CPU has it; no pointer is read.
+        F2(unsafe { core::arch::x86_64::_mm_fmadd_pd(a.0, b.0, c.0) })
     }
 }
 
@@ -642,6 +709,23 @@ mod tests {
         }
     }
 
+    /// The fused multiply-add build of the near-angle sines and cosines, if the CPU has FMA.
+    #[allow(clippy::type_complexity)]
+    fn near_fused(x: &[f64], extra: f64, r: NearRef<'_>, s: &mut [f64], c: &mut [f64]) -> Option<Option<(f64, f64)>> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "fma")]
+            unsafe fn run(x: &[f64], extra: f64, r: NearRef<'_>, s: &mut [f64], c: &mut [f64]) -> Option<(f64, f64)> {
+                sin_cos_near_into_and_with::<Fused>(x, extra, r, s, c)
+            }
+            if std::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU has FMA, checked just above.
+                return Some(unsafe { run(x, extra, r, s, c) });
+            }
+        }
+        None
+    }
+
     #[test]
     fn nearby_angles_are_accurate_in_absolute_terms() {
         let mut rng = Rng(11);
@@ -665,13 +749,23 @@ mod tests {
                 let (s0, c0): (Vec<f64>, Vec<f64>) = x0.iter().map(|&a| sin_cos(a)).unzip();
                 let r =
                     NearRef { x: &x0[..n], sin: &s0[..n], cos: &c0[..n], extra: x0[n], extra_sin_cos: (s0[n], c0[n]) };
-                let (mut s, mut c) = (vec![0.0; n], vec![0.0; n]);
-                let e = sin_cos_near_into_and(&x[..n], x[n], r, &mut s, &mut c).expect("in range");
-                s.push(e.0);
-                c.push(e.1);
-                for i in 0..=n {
-                    let (ws, wc) = x[i].sin_cos();
-                    worst = worst.max((s[i] - ws).abs()).max((c[i] - wc).abs());
+                for fused in [false, true] {
+                    let (mut s, mut c) = (vec![0.0; n], vec![0.0; n]);
+                    let e = if fused {
+                        match near_fused(&x[..n], x[n], r, &mut s, &mut c) {
+                            Some(e) => e,
+                            None => continue, // no FMA on this CPU
+                        }
+                    } else {
+                        sin_cos_near_into_and(&x[..n], x[n], r, &mut s, &mut c)
+                    };
+                    let e = e.expect("in range");
+                    s.push(e.0);
+                    c.push(e.1);
+                    for i in 0..=n {
+                        let (ws, wc) = x[i].sin_cos();
+                        worst = worst.max((s[i] - ws).abs()).max((c[i] - wc).abs());
+                    }
                 }
             }
         }

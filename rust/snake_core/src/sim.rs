@@ -10,7 +10,7 @@
 use crate::controller::{control_with_sums, ControlOutput};
 use crate::dynamics::{accelerations, evaluate_links, kinetic_energy, Links, Scratch, Terms};
 use crate::error::{check_range, SimError, SimResult};
-use crate::fastmath::{self, NearRef};
+use crate::fastmath::{self, MulAdd, NearRef, Separate};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::trace::{Serpenoid, SwitchRule, Trace};
 
@@ -76,13 +76,13 @@ impl Model {
         let mut k = s.links(n);
         let theta = &y[THETA..THETA + n];
         let phase = fastmath::sin_cos_into_and(theta, phase_arg(gait, y), k.sin, k.cos);
-        self.rhs_filled(t, y, gait, phase, &mut k, dy)
+        self.rhs_filled::<Separate>(t, y, gait, phase, &mut k, dy)
     }
 
     /// The right-hand side with `k.sin`, `k.cos` already filled for y's angles and `phase` =
     /// sin_cos of [`phase_arg`] (the controller's).
     #[inline(always)]
-    fn rhs_filled(
+    fn rhs_filled<M: MulAdd>(
         &self,
         t: f64,
         y: &[f64],
@@ -95,8 +95,8 @@ impl Model {
         let robot = &self.robot;
         let (y, dy) = (&y[..THETA + n], &mut dy[..THETA + n]);
         let nu = [y[V], y[OMEGA]];
-        let (terms, dissipated_power) = evaluate_links(robot, self.inertia, nu, k);
-        let (out, sums) = control_with_sums(&self.ctrl, robot.l, t, y[THETA], y[ETA], nu, gait, phase, &terms, k)?;
+        let (terms, dissipated_power) = evaluate_links::<M>(robot, self.inertia, nu, k);
+        let (out, sums) = control_with_sums::<M>(&self.ctrl, robot.l, t, y[THETA], y[ETA], nu, gait, phase, &terms, k)?;
         let nudot = accelerations(&terms, nu, sums.force);
         for (d, &w) in dy[THETA..].iter_mut().zip(&*k.w) {
             *d = w;
@@ -132,9 +132,9 @@ struct Rk4 {
 
 /// `out = y + h k`, element by element.
 #[inline(always)]
-fn axpy(out: &mut [f64], y: &[f64], h: f64, k: &[f64]) {
+fn axpy<M: MulAdd>(out: &mut [f64], y: &[f64], h: f64, k: &[f64]) {
     for ((o, &y), &k) in out.iter_mut().zip(y).zip(k) {
-        *o = y + h * k;
+        *o = M::mul_add(h, k, y);
     }
 }
 
@@ -150,8 +150,10 @@ impl Rk4 {
 
     /// One classical RK4 step of size h from (t, y) into `out`.
     ///
-    /// On x86_64 CPUs with AVX2 the same code runs compiled for AVX2 (three-operand and wider
-    /// vector instructions; no FMA contraction, so the results are bit for bit the same).
+    /// On x86_64 CPUs with AVX2 and FMA the same code runs compiled for them: three-operand and
+    /// wider vector instructions, and fused multiply-adds in the hot loops (rounded once, so the
+    /// last bits differ from the portable build's; every run on a given machine is still
+    /// reproducible bit for bit).
     #[allow(clippy::too_many_arguments)]
     fn step(
         &mut self,
@@ -165,18 +167,18 @@ impl Rk4 {
     ) -> SimResult<()> {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2, checked just above.
-                return unsafe { self.step_avx2(model, gait, s, t, y, h, out) };
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                return unsafe { self.step_avx2_fma(model, gait, s, t, y, h, out) };
             }
         }
         self.step_portable(model, gait, s, t, y, h, out)
     }
 
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[allow(clippy::too_many_arguments)]
-    unsafe fn step_avx2(
+    unsafe fn step_avx2_fma(
         &mut self,
         model: &Model,
         gait: &Serpenoid,
@@ -186,7 +188,7 @@ impl Rk4 {
         h: f64,
         out: &mut [f64],
     ) -> SimResult<()> {
-        self.step_body(model, gait, s, t, y, h, out)
+        self.step_body::<fastmath::Fused>(model, gait, s, t, y, h, out)
     }
 
     #[inline(never)]
@@ -201,13 +203,13 @@ impl Rk4 {
         h: f64,
         out: &mut [f64],
     ) -> SimResult<()> {
-        self.step_body(model, gait, s, t, y, h, out)
+        self.step_body::<Separate>(model, gait, s, t, y, h, out)
     }
 
     /// The four stages as a loop, so that the inlined right-hand side appears once.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn step_body(
+    fn step_body<M: MulAdd>(
         &mut self,
         model: &Model,
         gait: &Serpenoid,
@@ -235,20 +237,20 @@ impl Rk4 {
             let k_out = &mut *rest[0];
             if st == 0 {
                 phase0 = fastmath::sin_cos_into_and(theta0, arg0, links.sin, links.cos);
-                model.rhs_filled(t, y, gait, phase0, &mut links, k_out)?;
+                model.rhs_filled::<M>(t, y, gait, phase0, &mut links, k_out)?;
                 // From now on the scratch keeps the first stage's sines and cosines and the
                 // stages write theirs to the other buffers.
                 std::mem::swap(&mut links.sin, &mut sin_b);
                 std::mem::swap(&mut links.cos, &mut cos_b);
             } else {
-                axpy(stage, y, c * h, done[st - 1]);
+                axpy::<M>(stage, y, c * h, done[st - 1]);
                 let (theta, arg) = (&stage[THETA..], phase_arg(gait, stage));
                 let r = NearRef { x: theta0, sin: sin_b, cos: cos_b, extra: arg0, extra_sin_cos: phase0 };
-                let phase = match fastmath::sin_cos_near_into_and(theta, arg, r, links.sin, links.cos) {
+                let phase = match fastmath::sin_cos_near_into_and_with::<M>(theta, arg, r, links.sin, links.cos) {
                     Some(phase) => phase,
                     None => fastmath::sin_cos_into_and(theta, arg, links.sin, links.cos),
                 };
-                model.rhs_filled(t + c * h, stage, gait, phase, &mut links, k_out)?;
+                model.rhs_filled::<M>(t + c * h, stage, gait, phase, &mut links, k_out)?;
             }
         }
         let [k1, k2, k3, k4] = ks;
@@ -256,7 +258,7 @@ impl Rk4 {
         let h6 = h / 6.0;
         let mut finite = true;
         for ((((o, &y), &k1), &k2), (&k3, &k4)) in out.iter_mut().zip(y).zip(k1).zip(k2).zip(k3.iter().zip(k4)) {
-            *o = y + h6 * (k1 + 2.0 * (k2 + k3) + k4);
+            *o = M::mul_add(h6, M::mul_add(2.0, k2 + k3, k1) + k4, y);
             finite &= o.is_finite();
         }
         if finite {
@@ -653,7 +655,8 @@ fn steady_body_angles(robot: &RobotParams, gait: &Serpenoid, theta: &mut [f64]) 
 mod tests {
     use super::*;
 
-    /// The AVX2 build of the RK4 step and the portable one give the same bits.
+    /// The AVX2/FMA build of the RK4 step and the portable one agree to round-off, and the
+    /// step taken is the one the dispatch picks.
     #[test]
     fn rk4_step_is_the_same_on_every_code_path() {
         let robot = RobotParams { n: 13, ..RobotParams::default() };
@@ -661,33 +664,44 @@ mod tests {
         let gait = Gait { w: 1.0, quarter_length: 1.5 };
         let mut sim = Simulator::new(robot, ctrl, IntegrationParams::default(), gait, 0.3, [0.0, 0.0]).unwrap();
         sim.request_switch(Gait::default(), 1.0, SwitchRule::Naive, Infeasible::Reject).unwrap();
+        let mut worst: f64 = 0.0;
         for _ in 0..400 {
             let serp = sim.gait();
-            let run = |avx2: bool| {
+            let run = |fused: bool| {
                 let (mut rk, mut s, mut out) = (sim.rk.clone(), sim.scratch.clone(), vec![0.0; sim.state.len()]);
-                let r = if avx2 {
+                let r = if fused {
                     #[cfg(target_arch = "x86_64")]
                     {
-                        if !std::is_x86_feature_detected!("avx2") {
+                        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
                             return None;
                         }
-                        // SAFETY: AVX2 is available, checked above.
-                        unsafe { rk.step_avx2(&sim.model, &serp, &mut s, sim.t, &sim.state, sim.dt, &mut out) }
+                        // SAFETY: AVX2 and FMA are available, checked above.
+                        unsafe { rk.step_avx2_fma(&sim.model, &serp, &mut s, sim.t, &sim.state, sim.dt, &mut out) }
                     }
                     #[cfg(not(target_arch = "x86_64"))]
                     return None;
                 } else {
                     rk.step_portable(&sim.model, &serp, &mut s, sim.t, &sim.state, sim.dt, &mut out)
                 };
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                Some((r, bits(&out), bits(&s.torque), bits(&s.sin_theta), bits(&s.link_rate)))
+                r.unwrap();
+                Some((out, s.torque.clone()))
             };
             let portable = run(false).unwrap();
-            if let Some(avx2) = run(true) {
-                assert_eq!(portable, avx2, "t = {}", sim.t);
+            let mut next = sim.clone();
+            next.step().unwrap();
+            // (A step that fires the switch is split in two.)
+            let plain = next.trace().segments().len() == sim.trace().segments().len();
+            if let Some(fused) = run(true) {
+                for (a, b) in portable.0.iter().zip(&fused.0).chain(portable.1.iter().zip(&fused.1)) {
+                    worst = worst.max((a - b).abs() / a.abs().max(1.0));
+                }
+                assert!(!plain || fused.0 == next.state, "the dispatch takes the fused path");
+            } else {
+                assert!(!plain || portable.0 == next.state);
             }
-            sim.step().unwrap();
+            sim = next;
         }
+        assert!(worst < 1e-13, "largest relative difference {worst:e}");
         assert_eq!(sim.trace().segments().len(), 2, "the switch fired");
     }
 }
