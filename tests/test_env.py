@@ -19,7 +19,8 @@ from snake_avoid import InvalidParameterError
 from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.scenarios import FAMILIES, Obstacle, Scenario, draw_set, load, sample, save
 
-REWARD_KEYS = {"reward_progress", "reward_contact", "reward_axis", "reward_path", "reward_energy", "reward_success"}
+REWARD_KEYS = {"reward_progress", "reward_contact", "reward_axis", "reward_path", "reward_energy", "reward_success",
+               "reward_clearance"}
 BODY_COLOUR = (40, 110, 200)
 CONTACT_RED = (220, 30, 30)
 BACKGROUND = (246, 244, 238)
@@ -132,6 +133,19 @@ def test_default_dt_and_time_per_step(make_env: Callable[..., gym.Env]) -> None:
     assert make_env(decision_steps=10, dt=0.01).unwrapped.dt == pytest.approx(0.1)
 
 
+def test_default_rk4_step_is_converged(make_env: Callable[..., gym.Env], pass_scenario: dict) -> None:
+    """The env's 10 ms RK4 step against 5 ms, through switches: same body to well under 1 um."""
+    actions = [np.array([0.3, -0.5, 0.4], np.float32), NOMINAL, NOMINAL,
+               np.array([-0.6, 0.8, 0.9], np.float32), NOMINAL, np.array([0.0, 0.0, 0.2], np.float32)]
+    bodies = []
+    for dt in (1e-2, 5e-3):
+        env = make_env(dt=dt, decision_steps=round(0.5 / dt))
+        env.reset(options={"scenario": pass_scenario})
+        for a in actions + [NOMINAL] * 6:
+            env.step(a)
+        bodies.append(env.unwrapped.core.body_points.copy())
+    assert np.abs(bodies[0] - bodies[1]).max() < 1e-6
+
 # ----------------------------------------------------------------------------- determinism
 
 
@@ -195,6 +209,16 @@ def test_pickle_right_after_reset(env: gym.Env) -> None:
 
 
 # ----------------------------------------------------------------------------- pinned scenarios
+
+
+def test_near_miss_penalty_follows_the_step_clearance(make_env: Callable[..., gym.Env], collide_scenario: dict) -> None:
+    """reward_clearance = -weight x max(0, margin - the step's smallest clearance); 0 by default."""
+    assert all(i["reward_clearance"] == 0.0 for *_, i in run_nominal(make_env(), collide_scenario))
+    steps = run_nominal(make_env(reward_clearance_weight=2.0, clearance_margin=0.5), collide_scenario)
+    penalties = [i["reward_clearance"] for *_, i in steps]
+    for *_, i in steps:
+        assert i["reward_clearance"] == pytest.approx(-2.0 * max(0.0, 0.5 - i["min_clearance"]), abs=1e-12)
+    assert penalties[0] == 0.0 and penalties[-1] <= -1.0  # far at the start, touching at the end
 
 
 @pytest.mark.parametrize("phase", [0.0, 1.5, 3.0, 4.7])
@@ -316,6 +340,8 @@ BAD_KWARGS = [
     ({"decision_steps": 0}, "decision_steps"),
     ({"decision_steps": 1.5}, "decision_steps"),
     ({"reward_contact_weight": -1.0}, "reward_contact_weight"),
+    ({"reward_clearance_weight": -1.0}, "reward_clearance_weight"),
+    ({"clearance_margin": 6.0}, "clearance_margin"),
     ({"terminate_on_contact": "yes"}, "terminate_on_contact"),
     ({"nominal_w": 0.0}, "nominal_w"),
     ({"nominal_L": 0.01}, "nominal_L"),

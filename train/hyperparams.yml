@@ -10,7 +10,7 @@ SnakeAvoid-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: 3.0e-4
+  learning_rate: lin_3.0e-4  # linear decay to 0 (Zoo notation)
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -19,3 +19,4 @@ SnakeAvoid-v0:
   normalize_rewards: false
   net_arch: [128, 128]
   log_std_init: -0.5
+  env_kwargs: {}  # SnakeAvoid-v0 arguments for training and periodic evaluation

@@ -16,7 +16,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import yaml
 
@@ -43,9 +43,9 @@ class Args:
     """Rust threads of the native vector env."""
     torch_threads: int = 1
     """Torch threads (one is fastest for this small MLP on 2 cores)."""
-    eval_freq: int = 50_000
+    eval_freq: int = 100_000
     """Evaluate every this many environment steps (0: never)."""
-    eval_episodes: int = 64
+    eval_episodes: int = 200
     """Episodes per periodic evaluation (seeds 10_000 + i, never used in training)."""
     runs_dir: Path = Path("runs")
     """Folder that holds the run folders."""
@@ -100,20 +100,33 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     return params
 
 
-def make_vec_env(args: Args, n_envs: int, seed: int) -> Any:
+def linear_schedule(initial: float) -> Callable[[float], float]:
+    """SB3 schedule falling linearly from `initial` to 0 over training (progress 1 -> 0)."""
+    return lambda progress_remaining: progress_remaining * initial
+
+
+def schedule(value: Any) -> Any:
+    """A hyperparameter value, or `lin_<x>` (the Zoo's notation) for a linear decay from x."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        return linear_schedule(float(value[4:]))
+    return value
+
+
+def make_vec_env(args: Args, n_envs: int, seed: int, env_kwargs: dict[str, Any]) -> Any:
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from snake_avoid.sb3 import NativeVecEnv
 
     if args.vec_env == "native":
-        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads, scenario_family=args.scenario_family)
+        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads, scenario_family=args.scenario_family,
+                            **env_kwargs)
     if args.vec_env not in ("subproc", "dummy"):
         raise SystemExit(f"unknown --vec-env {args.vec_env!r}: native, subproc or dummy")
     cls = SubprocVecEnv if args.vec_env == "subproc" else DummyVecEnv
     return sb3_make_vec_env(
         "snake_avoid:SnakeAvoid-v0", n_envs=n_envs, seed=seed, vec_env_cls=cls,
-        env_kwargs={"scenario_family": args.scenario_family},
+        env_kwargs={"scenario_family": args.scenario_family, **env_kwargs},
     )
 
 
@@ -133,13 +146,16 @@ def train(args: Args) -> Path:
     n_envs = int(params.pop("n_envs"))
     norm_obs = bool(params.pop("normalize_observations"))
     norm_reward = bool(params.pop("normalize_rewards"))
+    env_kwargs = dict(params.pop("env_kwargs", None) or {})
     policy_kwargs = {"net_arch": params.pop("net_arch"), "log_std_init": params.pop("log_std_init")}
-    venv = VecNormalize(make_vec_env(args, n_envs, args.seed), norm_obs=norm_obs, norm_reward=norm_reward)
+    for key in ("learning_rate", "clip_range"):
+        params[key] = schedule(params[key])
+    venv = VecNormalize(make_vec_env(args, n_envs, args.seed, env_kwargs), norm_obs=norm_obs, norm_reward=norm_reward)
     model = PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
                 tensorboard_log=str(run_dir / "tb"), verbose=0, **params)
     callbacks = []
     if args.eval_freq > 0:
-        eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000)), norm_obs=norm_obs,
+        eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000, env_kwargs)), norm_obs=norm_obs,
                                 norm_reward=False, training=False)
         callbacks.append(SyncedEvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
                                             eval_freq=max(args.eval_freq // n_envs, 1), deterministic=True,

@@ -41,6 +41,8 @@ CORE_DEFAULTS: dict[str, Any] = {
     "reward_path_weight": 2.0,
     "reward_energy_weight": 0.0,
     "reward_success_weight": 10.0,
+    "reward_clearance_weight": 0.0,
+    "clearance_margin": 0.3,
     "terminate_on_contact": True,
 }
 
@@ -156,7 +158,9 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
       so flattening the gait is not rewarded;
     - `reward_energy` = -`reward_energy_weight` x joint work sum |u_i phidot_i| dt (J);
     - `reward_success` = `reward_success_weight` once, when the whole body has passed the last
-      obstacle.
+      obstacle;
+    - `reward_clearance` = -`reward_clearance_weight` x max(0, `clearance_margin` - the step's
+      smallest body clearance) (m): a near-miss penalty, 0 by default (training shapes with it).
     Joint torques are limited to `torque_limit` and a near-singular input matrix ends the episode,
     so crawling nearly straight past everything is not a way out.
 

@@ -99,11 +99,16 @@ pub struct RewardWeights {
     pub energy: f64,
     /// Once, when the whole body has passed the last obstacle. Default 10.
     pub success: f64,
+    /// Per env step, per metre by which the step's smallest clearance falls short of
+    /// `clearance_margin` (a near-miss penalty, shaping for training). Default 0.
+    pub clearance: f64,
+    /// Clearance below which `clearance` applies, m. Default 0.3.
+    pub clearance_margin: f64,
 }
 
 impl Default for RewardWeights {
     fn default() -> Self {
-        Self { progress: 1.0, contact: 10.0, axis: 0.2, path: 2.0, energy: 0.0, success: 10.0 }
+        Self { progress: 1.0, contact: 10.0, axis: 0.2, path: 2.0, energy: 0.0, success: 10.0, clearance: 0.0, clearance_margin: 0.3 }
     }
 }
 
@@ -170,9 +175,11 @@ impl EnvConfig {
             ("reward_path_weight", w.path),
             ("reward_energy_weight", w.energy),
             ("reward_success_weight", w.success),
+            ("reward_clearance_weight", w.clearance),
         ] {
             check_range(name, v, 0.0, 1e6)?;
         }
+        check_range("clearance_margin", w.clearance_margin, 0.0, CLEARANCE_HORIZON)?;
         Ok(())
     }
 
@@ -205,6 +212,7 @@ pub struct StepInfo {
     pub reward_path: f64,
     pub reward_energy: f64,
     pub reward_success: f64,
+    pub reward_clearance: f64,
     /// Any contact during the step; split by kind.
     pub contact: bool,
     pub obstacle_contact: bool,
@@ -227,6 +235,7 @@ impl StepInfo {
             + self.reward_path
             + self.reward_energy
             + self.reward_success
+            + self.reward_clearance
     }
 }
 
@@ -415,6 +424,7 @@ impl Env {
         let work = self.sim.work()[1] - work0;
         info.reward_progress = w.progress * progress;
         info.reward_energy = -w.energy * work;
+        info.reward_clearance = -w.clearance * (w.clearance_margin - info.min_clearance).max(0.0);
         if info.contact {
             info.reward_contact = -w.contact;
             self.stats.contact_steps += 1;

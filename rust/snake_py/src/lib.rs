@@ -295,6 +295,8 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
             "reward_path_weight" => c.weights.path = f()?,
             "reward_energy_weight" => c.weights.energy = f()?,
             "reward_success_weight" => c.weights.success = f()?,
+            "reward_clearance_weight" => c.weights.clearance = f()?,
+            "clearance_margin" => c.weights.clearance_margin = f()?,
             "terminate_on_contact" => c.terminate_on_contact = value.extract().map_err(|_| invalid("terminate_on_contact", value.to_string(), "a bool"))?,
             other => return Err(invalid("config key", other, "a documented SnakeAvoid-v0 argument")),
         }
@@ -314,7 +316,7 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>>
     Ok(d)
 }
 
-fn info_fields(i: &StepInfo) -> [(&'static str, f64); 7] {
+fn info_fields(i: &StepInfo) -> [(&'static str, f64); 8] {
     [
         ("reward_progress", i.reward_progress),
         ("reward_contact", i.reward_contact),
@@ -322,6 +324,7 @@ fn info_fields(i: &StepInfo) -> [(&'static str, f64); 7] {
         ("reward_path", i.reward_path),
         ("reward_energy", i.reward_energy),
         ("reward_success", i.reward_success),
+        ("reward_clearance", i.reward_clearance),
         ("min_clearance", i.min_clearance),
     ]
 }
