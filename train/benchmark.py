@@ -170,10 +170,9 @@ def ppo_setup(seed: int) -> tuple[Any, dict[str, Any]]:
 
 def bench_ppo(kinds: list[str], timesteps: int, seed: int) -> list[Row]:
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import VecEnvWrapper, VecNormalize
+    from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    from train.ppo import make_vec_env
+    from train.ppo import build_model
 
     class EnvTimer(VecEnvWrapper):
         """Accumulates the wall time spent inside the wrapped VecEnv."""
@@ -203,12 +202,8 @@ def bench_ppo(kinds: list[str], timesteps: int, seed: int) -> list[Row]:
     for kind in kinds:
         args, params = ppo_setup(seed)
         args.vec_env = kind
-        n_envs = int(params.pop("n_envs"))
-        policy_kwargs = {"net_arch": params.pop("net_arch"), "log_std_init": params.pop("log_std_init")}
-        timer = EnvTimer(make_vec_env(args, n_envs, seed))
-        venv = VecNormalize(timer, norm_obs=bool(params.pop("normalize_observations")),
-                            norm_reward=bool(params.pop("normalize_rewards")))
-        model = PPO("MlpPolicy", venv, seed=seed, device="cpu", policy_kwargs=policy_kwargs, verbose=0, **params)
+        model = build_model(args, params, wrap=EnvTimer)
+        timer = model.get_env().venv  # VecNormalize(EnvTimer(VecEnv))
         log(f"PPO: {kind}, {timesteps} timesteps")
         start = time.perf_counter()
         model.learn(total_timesteps=timesteps)

@@ -31,7 +31,7 @@ class Args:
     """Name of the experiment, part of the run folder's name."""
     seed: int = 1
     """Seed of PPO, of the training envs (seed .. seed + n_envs - 1) and of the evaluation envs."""
-    total_timesteps: int = 1_500_000
+    total_timesteps: int = 2_400_000
     """Environment steps to train for."""
     scenario_family: str = "mixed"
     """Scenario family to train on (see snake_avoid.scenarios)."""
@@ -130,9 +130,26 @@ def make_vec_env(args: Args, n_envs: int, seed: int, env_kwargs: dict[str, Any])
     )
 
 
+def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None = None,
+                wrap: Callable[[Any], Any] = lambda venv: venv) -> Any:
+    """PPO on VecNormalize(wrap(the training VecEnv)), as the hyperparameters say."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    p = dict(params)
+    n_envs = int(p.pop("n_envs"))
+    norm_obs, norm_reward = bool(p.pop("normalize_observations")), bool(p.pop("normalize_rewards"))
+    env_kwargs = dict(p.pop("env_kwargs", None) or {})
+    policy_kwargs = {"net_arch": p.pop("net_arch"), "log_std_init": p.pop("log_std_init")}
+    for key in ("learning_rate", "clip_range"):
+        p[key] = schedule(p[key])
+    venv = VecNormalize(wrap(make_vec_env(args, n_envs, args.seed, env_kwargs)), norm_obs=norm_obs, norm_reward=norm_reward)
+    return PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
+               tensorboard_log=tensorboard_log, verbose=0, **p)
+
+
 def train(args: Args) -> Path:
     import torch
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
     torch.set_num_threads(args.torch_threads)
@@ -143,22 +160,15 @@ def train(args: Args) -> Path:
               "hyperparams": params, "command": " ".join(["python -m train.ppo", *sys.argv[1:]])}
     (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
 
-    n_envs = int(params.pop("n_envs"))
-    norm_obs = bool(params.pop("normalize_observations"))
-    norm_reward = bool(params.pop("normalize_rewards"))
-    env_kwargs = dict(params.pop("env_kwargs", None) or {})
-    policy_kwargs = {"net_arch": params.pop("net_arch"), "log_std_init": params.pop("log_std_init")}
-    for key in ("learning_rate", "clip_range"):
-        params[key] = schedule(params[key])
-    venv = VecNormalize(make_vec_env(args, n_envs, args.seed, env_kwargs), norm_obs=norm_obs, norm_reward=norm_reward)
-    model = PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
-                tensorboard_log=str(run_dir / "tb"), verbose=0, **params)
+    model = build_model(args, params, tensorboard_log=str(run_dir / "tb"))
+    venv = model.get_env()
     callbacks = []
     if args.eval_freq > 0:
-        eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000, env_kwargs)), norm_obs=norm_obs,
-                                norm_reward=False, training=False)
+        eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000,
+                                                        dict(params.get("env_kwargs") or {}))),
+                                norm_obs=venv.norm_obs, norm_reward=False, training=False)
         callbacks.append(SyncedEvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
-                                            eval_freq=max(args.eval_freq // n_envs, 1), deterministic=True,
+                                            eval_freq=max(args.eval_freq // model.n_envs, 1), deterministic=True,
                                             best_model_save_path=str(run_dir / "best"), log_path=str(run_dir)))
     start = time.perf_counter()
     model.learn(total_timesteps=args.total_timesteps, callback=callbacks, progress_bar=args.progress_bar)

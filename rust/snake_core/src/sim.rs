@@ -607,7 +607,10 @@ impl Simulator {
 fn steady_body_angles(robot: &RobotParams, gait: &Serpenoid, theta: &mut [f64]) {
     let n = robot.n;
     let l = robot.l;
-    let lead_in = 6.0 * robot.body_length() + 4.0 * gait.cycle_length();
+    // Each link trails the previous one like a trailer: the transient of the straight start dies
+    // out over a few body lengths of travel, whatever the cycle length (so a long cycle, nearly
+    // straight, needs no more).
+    let lead_in = 6.0 * robot.body_length() + 4.0 * gait.cycle_length().min(2.0 * robot.body_length());
     let ds = 0.1 * l;
     let steps = (lead_in / ds).ceil() as usize;
     let ds = lead_in / steps as f64;

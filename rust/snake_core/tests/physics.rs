@@ -926,6 +926,35 @@ fn steady_body_pose_is_kinematic() {
     assert!(pose < 1e-9, "wheel positions: {pose:e}");
 }
 
+/// The steady start is steady for short and very long cycles alike: after a run, the body is
+/// where a fresh steady start at the head's current phase puts it.
+#[test]
+fn steady_start_is_the_steady_gait_for_any_cycle_length() {
+    for quarter_length in [1.0, 2.5, 40.0, 1000.0] {
+        let g = gait(0.6, quarter_length);
+        let mut sim = simulator(RobotParams::default(), ControllerParams::default(), g);
+        sim.run_for(8.0).unwrap();
+        let serp = sim.gait();
+        let phase = serp.k * sim.eta() + serp.psi;
+        let fresh = Simulator::new(
+            RobotParams::default(),
+            ControllerParams::default(),
+            IntegrationParams::default(),
+            g,
+            phase,
+            sim.head(),
+        )
+        .unwrap();
+        let worst = sim
+            .theta()
+            .iter()
+            .zip(fresh.theta())
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        eprintln!("L = {quarter_length} m: largest link-angle difference {worst:.1e} rad");
+        assert!(worst < 1e-6, "L = {quarter_length}: {worst:e}");
+    }
+}
+
 /// DESIGN.md section 3: so is the gap to the trace (Simulator::trace_gaps).
 #[test]
 fn trace_gap_is_kinematic() {
