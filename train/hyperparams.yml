@@ -25,4 +25,4 @@ SnakeAvoid-v0:
   # 1.31 m mean max axis offset; 0.5: 72%, 0.60 m). Evaluation always uses the env's defaults.
   env_kwargs:
     reward_clearance_weight: 5.0
-    reward_axis_weight: 0.35
+    reward_axis_weight: 0.45

@@ -605,12 +605,18 @@ impl Simulator {
 /// chain is purely kinematic given the head's path, so follow the head along the trace from far
 /// behind (RK4 in arc length) until the start-up transient has died out.
 fn steady_body_angles(robot: &RobotParams, gait: &Serpenoid, theta: &mut [f64]) {
-    let n = robot.n;
-    let l = robot.l;
     // Each link trails the previous one like a trailer: the transient of the straight start dies
     // out over a few body lengths of travel, whatever the cycle length (so a long cycle, nearly
     // straight, needs no more).
     let lead_in = 6.0 * robot.body_length() + 4.0 * gait.cycle_length().min(2.0 * robot.body_length());
+    follow_trace(robot, gait, lead_in, theta);
+}
+
+/// Link angles after the head has followed the trace for `lead_in` metres up to eta = 0, from
+/// a straight body.
+fn follow_trace(robot: &RobotParams, gait: &Serpenoid, lead_in: f64, theta: &mut [f64]) {
+    let n = robot.n;
+    let l = robot.l;
     let ds = 0.1 * l;
     let steps = (lead_in / ds).ceil() as usize;
     let ds = lead_in / steps as f64;
@@ -657,6 +663,22 @@ fn steady_body_angles(robot: &RobotParams, gait: &Serpenoid, theta: &mut [f64]) 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The lead-in of the steady start is long enough for long cycles too: following the trace
+    /// twice as far changes no link angle.
+    #[test]
+    fn steady_start_lead_in_suffices_for_long_cycles() {
+        let robot = RobotParams::default();
+        for quarter_length in [2.5, 40.0, 1000.0] {
+            let gait = Trace::new(Gait { w: 0.6, quarter_length }, 0.7, [0.0, 0.0]).last().gait;
+            let (mut steady, mut longer) = (vec![0.0; robot.n], vec![0.0; robot.n]);
+            steady_body_angles(&robot, &gait, &mut steady);
+            let lead_in = 6.0 * robot.body_length() + 4.0 * gait.cycle_length().min(2.0 * robot.body_length());
+            follow_trace(&robot, &gait, 2.0 * lead_in, &mut longer);
+            let worst = steady.iter().zip(&longer).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            assert!(worst < 1e-9, "L = {quarter_length}: {worst:e}");
+        }
+    }
 
     /// The AVX2/FMA build of the RK4 step and the portable one agree to round-off, and the
     /// step taken is the one the dispatch picks.
