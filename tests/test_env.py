@@ -20,7 +20,7 @@ from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.scenarios import FAMILIES, Obstacle, Scenario, draw_set, load, sample, save
 
 REWARD_KEYS = {"reward_progress", "reward_contact", "reward_axis", "reward_path", "reward_energy", "reward_success",
-               "reward_clearance"}
+               "reward_clearance", "reward_axis_peak"}
 BODY_COLOUR = (40, 110, 200)
 CONTACT_RED = (220, 30, 30)
 BACKGROUND = (246, 244, 238)
@@ -219,6 +219,22 @@ def test_near_miss_penalty_follows_the_step_clearance(make_env: Callable[..., gy
     for *_, i in steps:
         assert i["reward_clearance"] == pytest.approx(-2.0 * max(0.0, 0.5 - i["min_clearance"]), abs=1e-12)
     assert penalties[0] == 0.0 and penalties[-1] <= -1.0  # far at the start, touching at the end
+
+
+def test_axis_peak_penalty_charges_the_growth_of_the_largest_offset(make_env: Callable[..., gym.Env],
+                                                                    pass_scenario: dict) -> None:
+    """Summed over an episode, reward_axis_peak = -weight x the largest |axis offset|."""
+    env = make_env(reward_axis_peak_weight=2.0)
+    env.reset(options={"scenario": pass_scenario})
+    peak, charged = 0.0, 0.0
+    for a in [[0.5, 0.5, 0.5], NOMINAL, [-0.8, 0.2, 0.3], NOMINAL, [0.9, -0.9, 0.6], NOMINAL]:
+        obs, _, terminated, _, info = env.step(np.asarray(a, np.float32))
+        peak = max(peak, abs(env.unwrapped.core.stats()["axis_offset"]))
+        charged += info["reward_axis_peak"]
+        assert info["reward_axis_peak"] <= 0.0
+    assert peak > 0.1
+    assert charged == pytest.approx(-2.0 * peak, abs=1e-12)
+    assert peak == env.unwrapped.core.stats()["max_axis_offset"]
 
 
 @pytest.mark.parametrize("phase", [0.0, 1.5, 3.0, 4.7])

@@ -19,10 +19,13 @@ SnakeAvoid-v0:
   normalize_rewards: false
   net_arch: [128, 128]
   log_std_init: -0.5
-  # SnakeAvoid-v0 arguments for training and its periodic evaluation. Source: our sweeps of
-  # 2026-12-13 (1.2M steps each, 100 validation scenarios of seed 555): the near-miss penalty
-  # raised success (89% vs 87% without); the axis weight trades success for detour (0.2: 87%,
-  # 1.31 m mean max axis offset; 0.5: 72%, 0.60 m). Evaluation always uses the env's defaults.
+  # SnakeAvoid-v0 arguments for training and its periodic evaluation (the evaluation CLI always
+  # uses the env's defaults). Source: our runs of 2026-12-13, success / mean max axis offset on
+  # 100 validation scenarios (mixed, seed 555; hand-tuned rule: 57% / 0.84 m):
+  #   axis 0.2, 1.2M steps: 87% / 1.31 m;  axis 0.5, 0.9M: 72% / 0.60 m;
+  #   axis 0.2 + near-miss 5, 0.6M: 89% / 1.37 m;  axis 0.35 + near-miss 5, 2.4M: 86% / 0.96 m.
+  # The near-miss penalty speeds up learning; the axis weight trades success for detour.
   env_kwargs:
     reward_clearance_weight: 5.0
-    reward_axis_weight: 0.45
+    reward_axis_weight: 0.35
+    reward_axis_peak_weight: 4.0

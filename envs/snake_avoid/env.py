@@ -43,6 +43,7 @@ CORE_DEFAULTS: dict[str, Any] = {
     "reward_success_weight": 10.0,
     "reward_clearance_weight": 0.0,
     "clearance_margin": 0.3,
+    "reward_axis_peak_weight": 0.0,
     "terminate_on_contact": True,
 }
 
@@ -160,7 +161,9 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     - `reward_success` = `reward_success_weight` once, when the whole body has passed the last
       obstacle;
     - `reward_clearance` = -`reward_clearance_weight` x max(0, `clearance_margin` - the step's
-      smallest body clearance) (m): a near-miss penalty, 0 by default (training shapes with it).
+      smallest body clearance) (m): a near-miss penalty, 0 by default (training shapes with it);
+    - `reward_axis_peak` = -`reward_axis_peak_weight` x the growth this step of the episode's
+      largest |axis offset| (m): the peak detour, charged when it happens, 0 by default.
     Joint torques are limited to `torque_limit` and a near-singular input matrix ends the episode,
     so crawling nearly straight past everything is not a way out.
 

@@ -104,11 +104,14 @@ pub struct RewardWeights {
     pub clearance: f64,
     /// Clearance below which `clearance` applies, m. Default 0.3.
     pub clearance_margin: f64,
+    /// Per metre by which the episode's largest |axis offset| grows (the peak detour, charged
+    /// when it happens). Default 0.
+    pub axis_peak: f64,
 }
 
 impl Default for RewardWeights {
     fn default() -> Self {
-        Self { progress: 1.0, contact: 10.0, axis: 0.2, path: 2.0, energy: 0.0, success: 10.0, clearance: 0.0, clearance_margin: 0.3 }
+        Self { progress: 1.0, contact: 10.0, axis: 0.2, path: 2.0, energy: 0.0, success: 10.0, clearance: 0.0, clearance_margin: 0.3, axis_peak: 0.0 }
     }
 }
 
@@ -176,6 +179,7 @@ impl EnvConfig {
             ("reward_energy_weight", w.energy),
             ("reward_success_weight", w.success),
             ("reward_clearance_weight", w.clearance),
+            ("reward_axis_peak_weight", w.axis_peak),
         ] {
             check_range(name, v, 0.0, 1e6)?;
         }
@@ -213,6 +217,7 @@ pub struct StepInfo {
     pub reward_energy: f64,
     pub reward_success: f64,
     pub reward_clearance: f64,
+    pub reward_axis_peak: f64,
     /// Any contact during the step; split by kind.
     pub contact: bool,
     pub obstacle_contact: bool,
@@ -236,6 +241,7 @@ impl StepInfo {
             + self.reward_energy
             + self.reward_success
             + self.reward_clearance
+            + self.reward_axis_peak
     }
 }
 
@@ -385,7 +391,7 @@ impl Env {
             }
         }
         let w = self.cfg.weights;
-        let (y0, work0) = (self.sim.head()[1], self.sim.work()[1]);
+        let (y0, work0, peak0) = (self.sim.head()[1], self.sim.work()[1], self.stats.max_axis_offset);
         let mut segments = self.sim.trace().segments().len();
         for _ in 0..self.cfg.decision_steps {
             let eta0 = self.sim.eta();
@@ -425,6 +431,7 @@ impl Env {
         info.reward_progress = w.progress * progress;
         info.reward_energy = -w.energy * work;
         info.reward_clearance = -w.clearance * (w.clearance_margin - info.min_clearance).max(0.0);
+        info.reward_axis_peak = -w.axis_peak * (self.stats.max_axis_offset - peak0);
         if info.contact {
             info.reward_contact = -w.contact;
             self.stats.contact_steps += 1;

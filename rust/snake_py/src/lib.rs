@@ -296,6 +296,7 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
             "reward_energy_weight" => c.weights.energy = f()?,
             "reward_success_weight" => c.weights.success = f()?,
             "reward_clearance_weight" => c.weights.clearance = f()?,
+            "reward_axis_peak_weight" => c.weights.axis_peak = f()?,
             "clearance_margin" => c.weights.clearance_margin = f()?,
             "terminate_on_contact" => c.terminate_on_contact = value.extract().map_err(|_| invalid("terminate_on_contact", value.to_string(), "a bool"))?,
             other => return Err(invalid("config key", other, "a documented SnakeAvoid-v0 argument")),
@@ -316,7 +317,7 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>>
     Ok(d)
 }
 
-fn info_fields(i: &StepInfo) -> [(&'static str, f64); 8] {
+fn info_fields(i: &StepInfo) -> [(&'static str, f64); 9] {
     [
         ("reward_progress", i.reward_progress),
         ("reward_contact", i.reward_contact),
@@ -325,6 +326,7 @@ fn info_fields(i: &StepInfo) -> [(&'static str, f64); 8] {
         ("reward_energy", i.reward_energy),
         ("reward_success", i.reward_success),
         ("reward_clearance", i.reward_clearance),
+        ("reward_axis_peak", i.reward_axis_peak),
         ("min_clearance", i.min_clearance),
     ]
 }
