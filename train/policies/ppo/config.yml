@@ -2,16 +2,16 @@ args:
   env_id: SnakeAvoid-v0
   exp_name: ship
   seed: 1
-  total_timesteps: 1500000
+  total_timesteps: 3600000
   scenario_family: mixed
   vec_env: native
   n_envs: null
   num_threads: 2
   torch_threads: 1
   eval_freq: 100000
-  eval_episodes: 64
-  runs_dir: runs
-  hyperparams: /work/main/train/hyperparams.yml
+  eval_episodes: 200
+  runs_dir: /tmp/exp
+  hyperparams: /tmp/frozenG/train/hyperparams.yml
   progress_bar: false
   device: cpu
   overrides: []
@@ -22,7 +22,7 @@ hyperparams:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: 0.0003
+  learning_rate: lin_3.0e-4
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -33,5 +33,7 @@ hyperparams:
   - 128
   - 128
   log_std_init: -0.5
-command: python -m train.ppo --total-timesteps 1500000 --eval-freq 100000 --exp-name
-  ship --no-progress-bar
+  env_kwargs:
+    reward_clearance_weight: 5.0
+    reward_axis_weight: 0.45
+command: python -m train.ppo --exp-name ship --no-progress-bar --runs-dir /tmp/exp
