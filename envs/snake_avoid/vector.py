@@ -133,9 +133,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
         rewards = np.where(was_reset, 0.0, rewards)
         terminated = terminated & ~was_reset
         done = terminated | truncated
+        stats = [self._core.stats(i) for i in range(self.num_envs)]
         for key in ("switches", "energy", "axis_offset", "extra_path"):
-            info[key] = np.array([self._core.stats(i)[key] for i in range(self.num_envs)])
-        info["episode_min_clearance"] = np.array([self._core.stats(i)["min_clearance"] for i in range(self.num_envs)])
+            info[key] = np.array([s[key] for s in stats])
+        info["episode_min_clearance"] = np.array([s["min_clearance"] for s in stats])
         info["clearance"] = info["min_clearance"]
         if mode == AutoresetMode.SAME_STEP and done.any():
             info["final_obs"] = obs.copy()
