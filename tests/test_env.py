@@ -392,7 +392,7 @@ def test_constructor_arguments_take_effect(make_env: Callable[..., gym.Env]) -> 
     env = make_env(n=6, decision_steps=20, scenario_family="slalom")
     env.reset(seed=0)
     assert env.unwrapped.core.body_points.shape == (7, 2)
-    assert env.unwrapped.dt == pytest.approx(0.1)
+    assert env.unwrapped.dt == pytest.approx(0.2)  # 20 RK4 steps of 10 ms
     assert len(env.unwrapped.scenario.obstacles) == 3
 
 
