@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import snake_avoid
-from helpers import NOMINAL, assert_identical, env_rollout, episode_digest, random_actions, run_python
+from helpers import NOMINAL, PASS_SCENARIO, assert_identical, env_rollout, episode_digest, random_actions, run_python
 from snake_avoid import InvalidParameterError
 from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.scenarios import FAMILIES, Obstacle, Scenario, draw_set, load, sample, save
@@ -131,6 +131,20 @@ def test_default_dt_and_time_per_step(make_env: Callable[..., gym.Env]) -> None:
     env.step(NOMINAL)
     assert env.unwrapped.core.time == pytest.approx(0.5, abs=1e-12)
     assert make_env(decision_steps=10, dt=0.01).unwrapped.dt == pytest.approx(0.1)
+
+
+def test_core_defaults_come_from_the_rust_config() -> None:
+    """One source of defaults: the keys the core accepts, with the documented values."""
+    from snake_avoid.env import CORE_DEFAULTS
+
+    scenario = Scenario.from_dict(PASS_SCENARIO).core()
+    assert CORE_DEFAULTS["n"] == 10 and CORE_DEFAULTS["decision_steps"] == 50
+    assert CORE_DEFAULTS["dt"] == 0.01 and CORE_DEFAULTS["nominal_w"] == math.pi / 4
+    assert CORE_DEFAULTS["torque_limit"] == 10.0 and CORE_DEFAULTS["terminate_on_contact"] is True
+    assert CORE_DEFAULTS["reward_clearance_weight"] == 0.0 and CORE_DEFAULTS["clearance_margin"] == 0.3
+    assert len(CORE_DEFAULTS) == 31
+    for key in CORE_DEFAULTS:  # every key is accepted on its own
+        snake_avoid._core.Env({key: CORE_DEFAULTS[key]}, *scenario)
 
 
 def test_default_rk4_step_is_converged(make_env: Callable[..., gym.Env], pass_scenario: dict) -> None:

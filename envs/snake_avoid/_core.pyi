@@ -5,7 +5,7 @@ from typing import Any, TypeAlias, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Simulator", "Env", "BatchEnv", "observation_fields", "InvalidParameterError", "InfeasibleSwitchError", "NumericalError", "OBS_DIM"]
+__all__ = ["Simulator", "Env", "BatchEnv", "observation_fields", "env_defaults", "InvalidParameterError", "InfeasibleSwitchError", "NumericalError", "OBS_DIM"]
 
 OBS_DIM: int
 
@@ -126,3 +126,5 @@ class BatchEnv:
     def render(self, i: int, width: int = 480, height: int = 480, view: float = 14.0) -> npt.NDArray[np.uint8]: ...
 
 def observation_fields() -> list[tuple[str, float, float, str]]: ...
+
+def env_defaults() -> dict[str, Any]: ...

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -13,39 +12,7 @@ from snake_avoid import _core
 from snake_avoid.scenarios import FAMILIES, Scenario, sample
 
 #: Constructor arguments passed to the Rust core, with their defaults (units in the docstring).
-CORE_DEFAULTS: dict[str, Any] = {
-    "n": 10,
-    "l": 0.5,
-    "m": 1.0,
-    "c_t": 0.1,
-    "c_r": 0.01,
-    "half_width": 0.1,
-    "alpha": 4.0,
-    "beta": 4.0,
-    "vartheta": 2.0,
-    "xi": 1.0,
-    "speed": 1.0,
-    "torque_limit": 10.0,
-    "min_singular_value": 1e-3,
-    "dt": 1e-2,
-    "nominal_w": math.pi / 4,
-    "nominal_L": 2.5,
-    "decision_steps": 50,
-    "w_min": 0.35,
-    "w_max": 1.1,
-    "L_min": 1.0,
-    "L_max": 4.0,
-    "reward_progress_weight": 1.0,
-    "reward_contact_weight": 10.0,
-    "reward_axis_weight": 0.2,
-    "reward_path_weight": 2.0,
-    "reward_energy_weight": 0.0,
-    "reward_success_weight": 10.0,
-    "reward_clearance_weight": 0.0,
-    "clearance_margin": 0.3,
-    "reward_axis_peak_weight": 0.0,
-    "terminate_on_contact": True,
-}
+CORE_DEFAULTS: dict[str, Any] = _core.env_defaults()
 
 OBSERVATION_FIELDS: list[tuple[str, float, float, str]] = [tuple(f) for f in _core.observation_fields()]  # type: ignore[misc]
 OBS_LOW = np.array([f[1] for f in OBSERVATION_FIELDS], dtype=np.float32)

@@ -247,6 +247,40 @@ fn scenario_from(corridor_width: Option<f64>, obstacles: Vec<(String, f64, f64, 
     Scenario::new(corridor_width.map(|w| 0.5 * w), obstacles).map_err(to_py)
 }
 
+/// A real-valued SnakeAvoid-v0 argument: its name and where it lives in EnvConfig.
+type RealField = (&'static str, fn(&mut EnvConfig) -> &mut f64);
+
+/// Every real-valued argument, once: parsed by `config_from`, listed by `env_defaults`.
+const REAL_FIELDS: [RealField; 27] = [
+    ("l", |c| &mut c.robot.l),
+    ("m", |c| &mut c.robot.m),
+    ("c_t", |c| &mut c.robot.c_t),
+    ("c_r", |c| &mut c.robot.c_r),
+    ("half_width", |c| &mut c.robot.half_width),
+    ("alpha", |c| &mut c.ctrl.alpha),
+    ("beta", |c| &mut c.ctrl.beta),
+    ("vartheta", |c| &mut c.ctrl.vartheta),
+    ("xi", |c| &mut c.ctrl.xi),
+    ("speed", |c| &mut c.ctrl.speed),
+    ("min_singular_value", |c| &mut c.ctrl.min_singular_value),
+    ("dt", |c| &mut c.integ.dt),
+    ("nominal_w", |c| &mut c.nominal.w),
+    ("nominal_L", |c| &mut c.nominal.quarter_length),
+    ("w_min", |c| &mut c.w_range[0]),
+    ("w_max", |c| &mut c.w_range[1]),
+    ("L_min", |c| &mut c.l_range[0]),
+    ("L_max", |c| &mut c.l_range[1]),
+    ("reward_progress_weight", |c| &mut c.weights.progress),
+    ("reward_contact_weight", |c| &mut c.weights.contact),
+    ("reward_axis_weight", |c| &mut c.weights.axis),
+    ("reward_path_weight", |c| &mut c.weights.path),
+    ("reward_energy_weight", |c| &mut c.weights.energy),
+    ("reward_success_weight", |c| &mut c.weights.success),
+    ("reward_clearance_weight", |c| &mut c.weights.clearance),
+    ("clearance_margin", |c| &mut c.weights.clearance_margin),
+    ("reward_axis_peak_weight", |c| &mut c.weights.axis_peak),
+];
+
 /// Read an EnvConfig from a dict of known keys; unknown keys are an error.
 fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
     let mut c = EnvConfig::default();
@@ -255,6 +289,10 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
         let f = || -> PyResult<f64> {
             value.extract::<f64>().map_err(|_| invalid(&key, value.to_string(), "a number"))
         };
+        if let Some((_, field)) = REAL_FIELDS.iter().find(|(name, _)| *name == key) {
+            *field(&mut c) = f()?;
+            continue;
+        }
         match key.as_str() {
             "n" => {
                 let n: i64 = value.extract().map_err(|_| invalid("n", value.to_string(), "an integer in [3, 256]"))?;
@@ -263,21 +301,7 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
                 }
                 c.robot.n = n as usize;
             }
-            "l" => c.robot.l = f()?,
-            "m" => c.robot.m = f()?,
-            "c_t" => c.robot.c_t = f()?,
-            "c_r" => c.robot.c_r = f()?,
-            "half_width" => c.robot.half_width = f()?,
-            "alpha" => c.ctrl.alpha = f()?,
-            "beta" => c.ctrl.beta = f()?,
-            "vartheta" => c.ctrl.vartheta = f()?,
-            "xi" => c.ctrl.xi = f()?,
-            "speed" => c.ctrl.speed = f()?,
             "torque_limit" => c.ctrl.torque_limit = if value.is_none() { None } else { Some(f()?) },
-            "min_singular_value" => c.ctrl.min_singular_value = f()?,
-            "dt" => c.integ.dt = f()?,
-            "nominal_w" => c.nominal.w = f()?,
-            "nominal_L" => c.nominal.quarter_length = f()?,
             "decision_steps" => {
                 let s: i64 = value.extract().map_err(|_| invalid("decision_steps", value.to_string(), "an integer"))?;
                 if !(1..=100_000).contains(&s) {
@@ -285,25 +309,27 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
                 }
                 c.decision_steps = s as u32;
             }
-            "w_min" => c.w_range[0] = f()?,
-            "w_max" => c.w_range[1] = f()?,
-            "L_min" => c.l_range[0] = f()?,
-            "L_max" => c.l_range[1] = f()?,
-            "reward_progress_weight" => c.weights.progress = f()?,
-            "reward_contact_weight" => c.weights.contact = f()?,
-            "reward_axis_weight" => c.weights.axis = f()?,
-            "reward_path_weight" => c.weights.path = f()?,
-            "reward_energy_weight" => c.weights.energy = f()?,
-            "reward_success_weight" => c.weights.success = f()?,
-            "reward_clearance_weight" => c.weights.clearance = f()?,
-            "reward_axis_peak_weight" => c.weights.axis_peak = f()?,
-            "clearance_margin" => c.weights.clearance_margin = f()?,
             "terminate_on_contact" => c.terminate_on_contact = value.extract().map_err(|_| invalid("terminate_on_contact", value.to_string(), "a bool"))?,
             other => return Err(invalid("config key", other, "a documented SnakeAvoid-v0 argument")),
         }
     }
     c.validate().map_err(to_py)?;
     Ok(c)
+}
+
+/// Every SnakeAvoid-v0 argument with its default (EnvConfig::default(), the one source).
+#[pyfunction]
+fn env_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let mut c = EnvConfig::default();
+    let d = PyDict::new(py);
+    d.set_item("n", c.robot.n)?;
+    d.set_item("torque_limit", c.ctrl.torque_limit)?;
+    d.set_item("decision_steps", c.decision_steps)?;
+    d.set_item("terminate_on_contact", c.terminate_on_contact)?;
+    for (name, field) in REAL_FIELDS {
+        d.set_item(name, *field(&mut c))?;
+    }
+    Ok(d)
 }
 
 fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>> {
@@ -582,6 +608,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Env>()?;
     m.add_class::<BatchEnv>()?;
     m.add_function(wrap_pyfunction!(observation_fields, m)?)?;
+    m.add_function(wrap_pyfunction!(env_defaults, m)?)?;
     m.add("InvalidParameterError", m.py().get_type::<InvalidParameterError>())?;
     m.add("InfeasibleSwitchError", m.py().get_type::<InfeasibleSwitchError>())?;
     m.add("NumericalError", m.py().get_type::<NumericalError>())?;
