@@ -58,6 +58,17 @@ def test_unknown_hyperparameter_override_is_refused() -> None:
     assert result.returncode != 0 and "unknown hyperparameter 'no_such'" in result.stderr
 
 
+def test_training_families_split_the_envs_by_weight() -> None:
+    from train.ppo import training_families
+
+    assert training_families({"mixed": 3, "slalom": 1}, 16) == ["mixed"] * 12 + ["slalom"] * 4
+    assert training_families({"mixed": 3, "slalom": 1}, 2) == ["mixed", "slalom"]
+    assert training_families({"open": 1, "corridor": 0, "slalom": 1}, 4) == ["open", "open", "slalom", "slalom"]
+    assert training_families(None, 4) is None
+    with pytest.raises(SystemExit, match="weights"):
+        training_families({"mixed": -1}, 4)
+
+
 def test_evaluation_cli_writes_report_plots_videos_and_is_deterministic(trained_run: Path, tmp_path: Path) -> None:
     scenarios = tmp_path / "set.json"
     save(draw_set("mixed", 3, 7), scenarios)

@@ -122,6 +122,15 @@ def test_vector_reset_with_seed_list_and_pinned_scenario(make_vec: Callable[...,
         venv.reset(seed=[1, 2, 3])
 
 
+def test_one_scenario_family_per_sub_env() -> None:
+    venv = SnakeAvoidVectorEnv(num_envs=3, scenario_family=["open", "slalom", "corridor"])
+    for seed in range(3):
+        venv.reset(seed=seed)
+        assert [s.family for s in venv.scenarios] == ["open", "slalom", "corridor"]
+        assert [len(s.obstacles) for s in venv.scenarios] == [1, 3, 1]
+        assert venv.scenarios[2].corridor_width is not None and venv.scenarios[0].corridor_width is None
+
+
 def test_vector_constructor_validation() -> None:
     for kwargs, name in [
         ({"num_envs": 0}, "num_envs"),
@@ -129,6 +138,8 @@ def test_vector_constructor_validation() -> None:
         ({"num_envs": 2, "max_episode_steps": 0}, "max_episode_steps"),
         ({"num_envs": 2, "render_mode": "human"}, "render_mode"),
         ({"num_envs": 2, "scenario_family": "x"}, "scenario_family"),
+        ({"num_envs": 2, "scenario_family": ["open"]}, "scenario_family"),
+        ({"num_envs": 2, "scenario_family": ["open", "x"]}, "scenario_family"),
         ({"num_envs": 2, "dt": 0.0}, "dt"),
     ]:
         with pytest.raises(InvalidParameterError, match=name):

@@ -28,6 +28,9 @@ SnakeAvoid-v0:
   # The near-miss penalty speeds up learning; the axis weight trades success for detour. A peak-
   # detour penalty (reward_axis_peak_weight 4, axis 0.35) slowed learning badly (69% vs 84% of
   # the periodic evaluation at 1.2M steps) and was stopped.
+  # Scenario families of the training envs, as weights (the periodic evaluation draws
+  # --scenario-family): slaloms, where most failures were, take half the training episodes.
+  training_families: {mixed: 3, slalom: 1}
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.45

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+import numpy as np
 import yaml
 
 HYPERPARAMS = Path(__file__).with_name("hyperparams.yml")
@@ -97,6 +98,7 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
         params[key] = yaml.safe_load(value)
     if args.n_envs is not None:
         params["n_envs"] = args.n_envs
+    training_families(params.get("training_families"), int(params["n_envs"]))  # fail before any work
     return params
 
 
@@ -112,22 +114,39 @@ def schedule(value: Any) -> Any:
     return value
 
 
-def make_vec_env(args: Args, n_envs: int, seed: int, env_kwargs: dict[str, Any]) -> Any:
+def make_vec_env(args: Args, n_envs: int, seed: int, env_kwargs: dict[str, Any],
+                 families: list[str] | None = None) -> Any:
+    """The VecEnv of `args.vec_env`; `families` (native only) gives each sub-env its family."""
     from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from snake_avoid.sb3 import NativeVecEnv
 
     if args.vec_env == "native":
-        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads, scenario_family=args.scenario_family,
-                            **env_kwargs)
+        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads,
+                            scenario_family=families or args.scenario_family, **env_kwargs)
     if args.vec_env not in ("subproc", "dummy"):
         raise SystemExit(f"unknown --vec-env {args.vec_env!r}: native, subproc or dummy")
+    if families:
+        raise SystemExit("training_families needs --vec-env native")
     cls = SubprocVecEnv if args.vec_env == "subproc" else DummyVecEnv
     return sb3_make_vec_env(
         "snake_avoid:SnakeAvoid-v0", n_envs=n_envs, seed=seed, vec_env_cls=cls,
         env_kwargs={"scenario_family": args.scenario_family, **env_kwargs},
     )
+
+
+def training_families(weights: dict[str, float] | None, n_envs: int) -> list[str] | None:
+    """Per-env scenario families in proportion to `weights` ({family: weight}; env i takes the
+    family at (i + 1/2) / n_envs of the cumulative weights). None: all `--scenario-family`."""
+    if not weights:
+        return None
+    names, w = list(weights), np.asarray([float(x) for x in weights.values()])
+    if not (np.all(w >= 0) and w.sum() > 0):
+        raise SystemExit(f"invalid training_families {weights}: allowed weights >= 0, not all 0")
+    edges = np.cumsum(w) / w.sum()
+    return [names[min(int(np.searchsorted(edges, (i + 0.5) / n_envs, side="right")), len(names) - 1)]
+            for i in range(n_envs)]
 
 
 def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None = None,
@@ -140,10 +159,12 @@ def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None 
     n_envs = int(p.pop("n_envs"))
     norm_obs, norm_reward = bool(p.pop("normalize_observations")), bool(p.pop("normalize_rewards"))
     env_kwargs = dict(p.pop("env_kwargs", None) or {})
+    families = training_families(p.pop("training_families", None), n_envs)
     policy_kwargs = {"net_arch": p.pop("net_arch"), "log_std_init": p.pop("log_std_init")}
     for key in ("learning_rate", "clip_range"):
         p[key] = schedule(p[key])
-    venv = VecNormalize(wrap(make_vec_env(args, n_envs, args.seed, env_kwargs)), norm_obs=norm_obs, norm_reward=norm_reward)
+    venv = VecNormalize(wrap(make_vec_env(args, n_envs, args.seed, env_kwargs, families)), norm_obs=norm_obs,
+                        norm_reward=norm_reward)
     return PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
                tensorboard_log=tensorboard_log, verbose=0, **p)
 

@@ -6,7 +6,7 @@ gives the same trajectories as N single ones."""
 from __future__ import annotations
 
 import os
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 from gymnasium import spaces
@@ -24,7 +24,8 @@ AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
 class SnakeAvoidVectorEnv(VectorEnv):
     """`gymnasium.make_vec("SnakeAvoid-v0", num_envs=N)`.
 
-    Arguments: those of `SnakeAvoidEnv`, plus `num_envs`, `num_threads` (default: all cores, at
+    Arguments: those of `SnakeAvoidEnv` (`scenario_family` may also be a list, one family per
+    sub-env), plus `num_envs`, `num_threads` (default: all cores, at
     most 2 per... the machine's count), `max_episode_steps` (from the registration) and
     `autoreset_mode`:
 
@@ -41,7 +42,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
     def __init__(
         self,
         num_envs: int = 1,
-        scenario_family: str = "mixed",
+        scenario_family: str | Sequence[str] = "mixed",
         render_mode: str | None = None,
         num_threads: int | None = None,
         max_episode_steps: int | None = None,
@@ -64,7 +65,12 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.num_threads = threads
         self.render_mode = render_mode
-        self.scenario_family = check_family(scenario_family)
+        families = [scenario_family] * num_envs if isinstance(scenario_family, str) else list(scenario_family)
+        if len(families) != num_envs:
+            raise _core.InvalidParameterError(
+                f"invalid scenario_family: {len(families)} families for num_envs = {num_envs}: allowed one, or one per sub-env")
+        self.families = [check_family(f) for f in families]
+        self.scenario_family = scenario_family if isinstance(scenario_family, str) else tuple(families)
         self.max_episode_steps = max_episode_steps
         self._config = core_config(kwargs)
         self.single_observation_space = observation_space()
@@ -72,7 +78,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
-        self.scenarios = [sample(self.scenario_family, np.random.default_rng(0)) for _ in range(num_envs)]
+        self.scenarios = [sample(f, np.random.default_rng(0)) for f in self.families]
         self._core = _core.BatchEnv(self._config, [s.core() for s in self.scenarios], threads)
         self._needs_reset = np.zeros(num_envs, dtype=bool)
         self._steps = np.zeros(num_envs, dtype=np.int64)
@@ -84,7 +90,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
         return float(self._config["decision_steps"] * self._config["dt"])
 
     def _draw(self, i: int) -> Scenario:
-        self.scenarios[i] = sample(self.scenario_family, self._rngs[i])
+        self.scenarios[i] = sample(self.families[i], self._rngs[i])
         return self.scenarios[i]
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
