@@ -24,7 +24,8 @@ SnakeAvoid-v0:
   # 100 validation scenarios (mixed, seed 555; hand-tuned rule: 57% / 0.84 m):
   #   axis 0.2, 1.2M steps: 87% / 1.31 m;  axis 0.5, 0.9M: 72% / 0.60 m;
   #   axis 0.2 + near-miss 5, 0.6M: 89% / 1.37 m;  axis 0.35 + near-miss 5, 2.4M: 86% / 0.96 m;
-  #   axis 0.45 + near-miss 5, 3.6M (this block, the shipped policy): 90% / 0.98 m.
+  #   axis 0.45 + near-miss 5, 3.6M: 90% / 0.98 m;
+  #   the same + training_families {mixed: 3, slalom: 1} (this block, the shipped policy): 89% / 0.85 m.
   # The near-miss penalty speeds up learning; the axis weight trades success for detour. A peak-
   # detour penalty (reward_axis_peak_weight 4, axis 0.35) slowed learning badly (69% vs 84% of
   # the periodic evaluation at 1.2M steps) and was stopped.

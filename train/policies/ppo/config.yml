@@ -11,7 +11,7 @@ args:
   eval_freq: 100000
   eval_episodes: 200
   runs_dir: /tmp/exp
-  hyperparams: /tmp/frozenG/train/hyperparams.yml
+  hyperparams: /tmp/frozenI/train/hyperparams.yml
   progress_bar: false
   device: cpu
   overrides: []
@@ -33,6 +33,9 @@ hyperparams:
   - 128
   - 128
   log_std_init: -0.5
+  training_families:
+    mixed: 12
+    slalom: 4
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.45
