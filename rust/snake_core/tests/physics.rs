@@ -927,7 +927,7 @@ fn steady_body_pose_is_kinematic() {
 }
 
 /// The steady start is steady for short and long cycles: after a run, the body is where a fresh
-/// steady start at the head's current phase puts it (a straight start: ~1 rad off).
+/// steady start at the head's current phase puts it (a lead-in of half a body length: ~1 rad off).
 #[test]
 fn steady_start_is_the_steady_gait_for_any_cycle_length() {
     for quarter_length in [1.0, 2.5, 5.0] {
