@@ -114,26 +114,32 @@ def schedule(value: Any) -> Any:
     return value
 
 
+def env_kwargs_of(params: dict[str, Any]) -> dict[str, Any]:
+    """The SnakeAvoid-v0 arguments of the hyperparameters (training and periodic evaluation)."""
+    return dict(params.get("env_kwargs") or {})
+
+
 def make_vec_env(args: Args, n_envs: int, seed: int, env_kwargs: dict[str, Any],
                  families: list[str] | None = None) -> Any:
-    """The VecEnv of `args.vec_env`; `families` (native only) gives each sub-env its family."""
-    from stable_baselines3.common.env_util import make_vec_env as sb3_make_vec_env
+    """The VecEnv of `args.vec_env`; `families` gives each sub-env its scenario family."""
+    import gymnasium as gym
+    from stable_baselines3.common.monitor import Monitor
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from snake_avoid.sb3 import NativeVecEnv
 
+    families = families or [args.scenario_family] * n_envs
     if args.vec_env == "native":
-        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads,
-                            scenario_family=families or args.scenario_family, **env_kwargs)
+        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads, scenario_family=families, **env_kwargs)
     if args.vec_env not in ("subproc", "dummy"):
         raise SystemExit(f"unknown --vec-env {args.vec_env!r}: native, subproc or dummy")
-    if families:
-        raise SystemExit("training_families needs --vec-env native")
-    cls = SubprocVecEnv if args.vec_env == "subproc" else DummyVecEnv
-    return sb3_make_vec_env(
-        "snake_avoid:SnakeAvoid-v0", n_envs=n_envs, seed=seed, vec_env_cls=cls,
-        env_kwargs={"scenario_family": args.scenario_family, **env_kwargs},
-    )
+
+    def env_fn(family: str) -> Callable[[], Any]:
+        return lambda: Monitor(gym.make("snake_avoid:SnakeAvoid-v0", scenario_family=family, **env_kwargs))
+
+    venv = (SubprocVecEnv if args.vec_env == "subproc" else DummyVecEnv)([env_fn(f) for f in families])
+    venv.seed(seed)  # sub-env i: seed + i, as SB3's make_vec_env
+    return venv
 
 
 def training_families(weights: dict[str, float] | None, n_envs: int) -> list[str] | None:
@@ -158,7 +164,8 @@ def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None 
     p = dict(params)
     n_envs = int(p.pop("n_envs"))
     norm_obs, norm_reward = bool(p.pop("normalize_observations")), bool(p.pop("normalize_rewards"))
-    env_kwargs = dict(p.pop("env_kwargs", None) or {})
+    env_kwargs = env_kwargs_of(p)
+    p.pop("env_kwargs", None)
     families = training_families(p.pop("training_families", None), n_envs)
     policy_kwargs = {"net_arch": p.pop("net_arch"), "log_std_init": p.pop("log_std_init")}
     for key in ("learning_rate", "clip_range"):
@@ -186,7 +193,7 @@ def train(args: Args) -> Path:
     callbacks = []
     if args.eval_freq > 0:
         eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000,
-                                                        dict(params.get("env_kwargs") or {}))),
+                                                        env_kwargs_of(params))),
                                 norm_obs=venv.norm_obs, norm_reward=False, training=False)
         callbacks.append(SyncedEvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
                                             eval_freq=max(args.eval_freq // model.n_envs, 1), deterministic=True,

@@ -526,20 +526,21 @@ fn constraints_stay_zero_from_the_steady_start() {
     assert!(worst < 1e-10, "{worst:e}");
 }
 
+/// The default robot 6 s into the default gait, a naive switch to (0.6, 2 m) requested now.
+fn after_naive_switch(ctrl: ControllerParams) -> Simulator {
+    let mut sim = simulator(RobotParams::default(), ctrl, Gait::default());
+    sim.run_for(6.0).unwrap();
+    sim.request_switch(gait(0.6, 2.0), sim.eta(), SwitchRule::Naive, Infeasible::Reject)
+        .unwrap();
+    sim
+}
+
 /// Zeroing controller (DESIGN.md sections 3 and 6, paper eq. 7): after a naive switch makes F1
 /// jump, F1 follows F1'' + alpha F1' + beta F1 = 0 exactly and F2 stays zero, for three gain sets.
 #[test]
 fn f1_follows_its_error_dynamics_after_a_naive_switch() {
     for ctrl in gain_sets() {
-        let mut sim = simulator(RobotParams::default(), ctrl, Gait::default());
-        sim.run_for(6.0).unwrap();
-        sim.request_switch(
-            gait(0.6, 2.0),
-            sim.eta(),
-            SwitchRule::Naive,
-            Infeasible::Reject,
-        )
-        .unwrap();
+        let mut sim = after_naive_switch(ctrl);
         let records = record(&mut sim, 10.0);
         let [f1, f2] = error_dynamics_deviation(&ctrl, &records);
         let jump = records[0].f[0];
@@ -567,15 +568,7 @@ fn f1_and_f2_follow_their_error_dynamics_after_torque_saturation() {
             torque_limit: Some(limit),
             ..ctrl
         };
-        let mut sim = simulator(RobotParams::default(), ctrl, Gait::default());
-        sim.run_for(6.0).unwrap();
-        sim.request_switch(
-            gait(0.6, 2.0),
-            sim.eta(),
-            SwitchRule::Naive,
-            Infeasible::Reject,
-        )
-        .unwrap();
+        let mut sim = after_naive_switch(ctrl);
         let records = record(&mut sim, 25.0);
         let last_saturated = records
             .iter()
