@@ -30,19 +30,22 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     runs = tmp_path_factory.mktemp("runs")
     run("-m", "train.ppo", "--total-timesteps", "256", "--n-envs", "2", "--eval-freq", "128",
         "--eval-episodes", "2", "--runs-dir", str(runs), "--no-progress-bar", "--exp-name", "smoke",
-        "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1")
+        "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1", "pretrain.episodes=2", "pretrain.epochs=1")
     (folder,) = runs.iterdir()
     return folder
 
 
 def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     assert trained_run.name.startswith("SnakeAvoid-v0__smoke__1__")
-    for name in ("config.yml", "model.zip", "vecnormalize.pkl", "timing.yml", "evaluations.npz", "best/best_model.zip"):
+    for name in ("config.yml", "model.zip", "vecnormalize.pkl", "timing.yml", "evaluations.npz", "best/best_model.zip",
+                 "demos.npz"):
         assert (trained_run / name).exists(), name
     assert any((trained_run / "tb").rglob("events.out.tfevents.*"))
     config = yaml.safe_load((trained_run / "config.yml").read_text())
     assert config["hyperparams"]["n_steps"] == 64 and config["hyperparams"]["n_envs"] == 2
-    assert yaml.safe_load((trained_run / "timing.yml").read_text())["timesteps"] >= 256
+    timing = yaml.safe_load((trained_run / "timing.yml").read_text())
+    assert timing["timesteps"] >= 256 and 0 < timing["pretrain_seconds"] < timing["wall_seconds"]
+    assert config["hyperparams"]["pretrain"]["episodes"] == 2
 
 
 def test_training_help_documents_every_argument() -> None:
@@ -52,10 +55,23 @@ def test_training_help_documents_every_argument() -> None:
     assert "Torch threads" in out
 
 
-def test_unknown_hyperparameter_override_is_refused() -> None:
-    result = subprocess.run([sys.executable, "-m", "train.ppo", "--overrides", "no_such=1"], cwd=REPO,
+@pytest.mark.parametrize("override, message", [("no_such=1", "unknown hyperparameter 'no_such'"),
+                                               ("pretrain.no_such=1", "unknown hyperparameter 'pretrain.no_such'"),
+                                               ("n_steps.x=1", "unknown hyperparameter block 'n_steps'")])
+def test_unknown_hyperparameter_override_is_refused(override: str, message: str) -> None:
+    result = subprocess.run([sys.executable, "-m", "train.ppo", "--overrides", override], cwd=REPO,
                             capture_output=True, text=True, timeout=120)
-    assert result.returncode != 0 and "unknown hyperparameter 'no_such'" in result.stderr
+    assert result.returncode != 0 and message in result.stderr
+
+
+def test_dotted_override_changes_only_its_block_entry() -> None:
+    from train.ppo import load_hyperparams, parse_args
+
+    plain = load_hyperparams(parse_args([]))
+    changed = load_hyperparams(parse_args(["--overrides", "pretrain.episodes=3"]))
+    assert changed["pretrain"] == {**plain["pretrain"], "episodes": 3}
+    assert load_hyperparams(parse_args([]))["pretrain"] == plain["pretrain"]  # the file's values are untouched
+    assert load_hyperparams(parse_args(["--overrides", "pretrain=null"]))["pretrain"] is None
 
 
 def test_training_families_split_the_envs_by_weight() -> None:

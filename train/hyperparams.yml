@@ -32,6 +32,18 @@ SnakeAvoid-v0:
   # Scenario families of the training envs, as weights (the periodic evaluation draws
   # --scenario-family): slaloms, where most failures were, take half the training episodes.
   training_families: {mixed: 3, slalom: 1}
+  # Behaviour cloning of planner demonstrations before PPO (train/bc.py; `pretrain=null` turns
+  # it off). Source: our runs of 2026-12-13 (validation set as above): the clone alone, from 400
+  # episodes, 74% / 0.46 m with the switch decision class-balanced (balance 1), 57% with
+  # balance 0.5 and 46% without (it learns never to switch: switches are 5% of the steps).
+  pretrain:
+    episodes: 1000
+    seed: 777000  # scenario seeds seed .. seed + n_envs - 1 (disjoint from every evaluation seed)
+    epochs: 40
+    batch_size: 256
+    learning_rate: 1.0e-3
+    balance: 1.0
+    log_std: -1.0
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.45

@@ -56,8 +56,11 @@ class Args:
     """Show a progress bar."""
     device: str = "cpu"
     """Torch device."""
+    demos: Path | None = None
+    """Demonstrations (.npz of snake_avoid.demonstrations) to clone before PPO, instead of
+    collecting them with the planner as the hyperparameters' `pretrain` block says."""
     overrides: list[str] = field(default_factory=list)
-    """Hyperparameter overrides as key=value (YAML values), e.g. n_steps=64."""
+    """Hyperparameter overrides as key=value (YAML values), e.g. n_steps=64 or pretrain=null."""
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
@@ -71,7 +74,7 @@ def parse_args(argv: list[str] | None = None) -> Args:
         elif f.name == "overrides":
             parser.add_argument(flag, nargs="*", default=default, help=docs[f.name])
         else:
-            kind = {"int": int, "str": str, "Path": Path, "int | None": int}[str(f.type)]
+            kind = {"int": int, "str": str, "Path": Path, "int | None": int, "Path | None": Path}[str(f.type)]
             parser.add_argument(flag, type=kind, default=default, help=f"{docs[f.name]} (default: {default})")
     return Args(**vars(parser.parse_args(argv)))
 
@@ -93,9 +96,18 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     params = dict(yaml.safe_load(args.hyperparams.read_text())[args.env_id])
     for item in args.overrides:
         key, _, value = item.partition("=")
-        if key not in params:
-            raise SystemExit(f"unknown hyperparameter {key!r}; known: {sorted(params)}")
-        params[key] = yaml.safe_load(value)
+        # A dotted key reaches into a block: pretrain.episodes=8.
+        *blocks, name = key.split(".")
+        target = params
+        for block in blocks:
+            if not isinstance(target.get(block), dict):
+                raise SystemExit(f"unknown hyperparameter block {block!r} in {key!r}")
+            inner = dict(target[block])  # a copy: the loaded file's dict stays as read
+            target[block] = inner
+            target = inner
+        if name not in target:
+            raise SystemExit(f"unknown hyperparameter {key!r}; known: {sorted(target)}")
+        target[name] = yaml.safe_load(value)
     if args.n_envs is not None:
         params["n_envs"] = args.n_envs
     training_families(params.get("training_families"), int(params["n_envs"]))  # fail before any work
@@ -166,6 +178,7 @@ def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None 
     norm_obs, norm_reward = bool(p.pop("normalize_observations")), bool(p.pop("normalize_rewards"))
     env_kwargs = env_kwargs_of(p)
     p.pop("env_kwargs", None)
+    p.pop("pretrain", None)
     families = training_families(p.pop("training_families", None), n_envs)
     policy_kwargs = {"net_arch": p.pop("net_arch"), "log_std_init": p.pop("log_std_init")}
     for key in ("learning_rate", "clip_range"):
@@ -190,6 +203,11 @@ def train(args: Args) -> Path:
 
     model = build_model(args, params, tensorboard_log=str(run_dir / "tb"))
     venv = model.get_env()
+    timing: dict[str, Any] = {}
+    if params.get("pretrain"):
+        start = time.perf_counter()
+        pretrain(model, args, params, run_dir)
+        timing["pretrain_seconds"] = time.perf_counter() - start
     callbacks = []
     if args.eval_freq > 0:
         eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000,
@@ -203,9 +221,37 @@ def train(args: Args) -> Path:
     elapsed = time.perf_counter() - start
     model.save(run_dir / "model.zip")
     venv.save(str(run_dir / "vecnormalize.pkl"))
-    (run_dir / "timing.yml").write_text(yaml.safe_dump({"wall_seconds": elapsed, "timesteps": int(model.num_timesteps)}))
-    print(f"trained {model.num_timesteps} steps in {elapsed:.0f} s -> {run_dir}")
+    timing.update(ppo_seconds=elapsed, timesteps=int(model.num_timesteps))
+    timing["wall_seconds"] = timing.get("pretrain_seconds", 0.0) + elapsed
+    (run_dir / "timing.yml").write_text(yaml.safe_dump(timing))
+    print(f"trained {model.num_timesteps} steps in {timing['wall_seconds']:.0f} s -> {run_dir}")
     return run_dir
+
+
+def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> None:
+    """Clone planner demonstrations into `model` (train/bc.py): `args.demos`, or `episodes`
+    collected on the training families' scenarios (seeds from the block's `seed`, disjoint from
+    the evaluation seeds), saved as run_dir/demos.npz."""
+    from snake_avoid.baselines import Planner
+    from snake_avoid.demonstrations import Demonstrations, collect
+    from snake_avoid.scenarios import draw_set
+
+    from train import bc
+
+    block = dict(params["pretrain"])
+    episodes, seed = int(block.pop("episodes")), int(block.pop("seed"))
+    if args.demos is not None:
+        demos = Demonstrations.load(args.demos)
+    else:
+        families = training_families(params.get("training_families"), int(params["n_envs"])) or [args.scenario_family]
+        counts = np.bincount(np.arange(episodes) % len(families), minlength=len(families))
+        scenarios = [s for i, (family, count) in enumerate(zip(families, counts))
+                     for s in draw_set(family, int(count), seed + i)]
+        demos = collect(Planner(), scenarios, env_kwargs_of(params))
+        demos.save(run_dir / "demos.npz")
+    losses = bc.clone(model, demos.successful(), bc.CloneConfig(**block), seed=args.seed)
+    print(f"cloned {len(demos)} demonstrated steps ({demos.success.mean():.0%} of {len(demos.success)} "
+          f"episodes successful): {losses}", flush=True)
 
 
 def _synced_eval_callback() -> type:

@@ -1,0 +1,84 @@
+"""Demonstrations: episodes of a policy (usually the planner) recorded as arrays, for behaviour
+cloning or offline RL.
+
+    demos = collect(Planner(), draw_set("mixed", 500, seed=7), env_kwargs={"reward_axis_weight": 0.45})
+    demos.save("demos.npz"); Demonstrations.load("demos.npz")
+
+Every step is a row: the observation the policy saw, the action it took, the reward of the env
+(with `env_kwargs`' weights), and the episode it belongs to.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from snake_avoid.scenarios import Scenario
+
+
+@dataclass
+class Demonstrations:
+    obs: np.ndarray  #: (steps, OBS_DIM) float32
+    actions: np.ndarray  #: (steps, 3) float32
+    rewards: np.ndarray  #: (steps,) float64
+    episode: np.ndarray  #: (steps,) int64, index into `success`
+    success: np.ndarray  #: (episodes,) bool
+
+    def __len__(self) -> int:
+        return len(self.actions)
+
+    def discounted_returns(self, gamma: float) -> np.ndarray:
+        """Return-to-go of every step within its episode (no bootstrap after the last step)."""
+        out = np.empty_like(self.rewards)
+        running, current = 0.0, -1
+        for t in range(len(self.rewards) - 1, -1, -1):
+            if self.episode[t] != current:
+                running, current = 0.0, self.episode[t]
+            running = self.rewards[t] + gamma * running
+            out[t] = running
+        return out
+
+    def successful(self) -> "Demonstrations":
+        """The steps of successful episodes only (episodes renumbered)."""
+        keep = self.success[self.episode]
+        ids = np.cumsum(self.success) - 1
+        return Demonstrations(self.obs[keep], self.actions[keep], self.rewards[keep], ids[self.episode[keep]],
+                              self.success[self.success])
+
+    def save(self, path: str | Path) -> None:
+        np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in fields(self)})
+
+    @staticmethod
+    def load(path: str | Path) -> "Demonstrations":
+        with np.load(path) as data:
+            return Demonstrations(**{f.name: data[f.name] for f in fields(Demonstrations)})
+
+
+def collect(policy: Any, scenarios: Sequence[Scenario], env_kwargs: dict[str, Any] | None = None) -> Demonstrations:
+    """Run `policy` (reset(env) / act(obs)) on every scenario and record its steps."""
+    env = gym.make("SnakeAvoid-v0", **(env_kwargs or {}))
+    obs_rows, action_rows, rewards, episode, success = [], [], [], [], []
+    for i, scenario in enumerate(scenarios):
+        obs, _ = env.reset(options={"scenario": scenario.to_dict()})
+        policy.reset(env.unwrapped)
+        while True:
+            action = np.asarray(policy.act(obs), dtype=np.float32)
+            obs_rows.append(obs)
+            action_rows.append(action)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append(float(reward))
+            episode.append(i)
+            if terminated or truncated:
+                break
+        success.append(bool(info["is_success"]))
+    env.close()
+    return Demonstrations(np.array(obs_rows, dtype=np.float32).reshape(-1, env.observation_space.shape[0]),
+                          np.array(action_rows, dtype=np.float32).reshape(-1, 3), np.array(rewards),
+                          np.array(episode, dtype=np.int64), np.array(success, dtype=bool))
+
+
+__all__ = ["Demonstrations", "collect"]

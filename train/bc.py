@@ -1,0 +1,89 @@
+"""Behaviour cloning of planner demonstrations into an SB3 PPO model, before PPO fine-tunes it.
+
+The planner (snake_avoid.baselines.Planner) searches every scenario with the simulator; its
+actions are a good starting policy that PPO alone takes millions of steps to approach. Cloning
+sets three things of the model, in place:
+- the observation normalisation (VecNormalize's running mean and variance) to the demonstrations';
+- the policy's action mean, by regression on the demonstrated actions (the amplitude and length
+  only where the planner switched: elsewhere they have no effect);
+- the value function, by regression on the demonstrations' discounted returns, so that the
+  first PPO updates see meaningful advantages.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from snake_avoid.demonstrations import Demonstrations
+
+#: Demonstrated switch fractions are raised to at least this for cloning: the timing's sign is the
+#: switch decision, and a regression target just above 0 (the planner's "return to nominal now")
+#: would be flipped by any error. 0.15 of an interval is ~7 cm of trace.
+MIN_SWITCH_TARGET = 0.15
+
+
+@dataclass
+class CloneConfig:
+    epochs: int = 40
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    log_std: float = -1.0  # exploration noise PPO starts from (the clone's mean is already good)
+    balance: float = 1.0  # class balance of the switch decision (0: none, 1: full)
+
+
+def action_targets(actions: np.ndarray, balance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Regression targets and per-entry weights of demonstrated actions. Switches are rare (~5%
+    of the steps); the timing entry of a switch step weighs (steps without / steps with a switch)
+    ** `balance` so that the clone does not learn to never switch."""
+    switch = actions[:, 2] > 0
+    targets = actions.astype(np.float32).copy()
+    targets[switch, 2] = np.maximum(targets[switch, 2], MIN_SWITCH_TARGET)
+    targets[~switch, 2] = -1.0
+    weights = np.ones_like(targets)
+    weights[~switch, :2] = 0.0
+    weights[switch, 2] = (np.count_nonzero(~switch) / max(np.count_nonzero(switch), 1)) ** balance
+    return targets, weights
+
+
+def clone(model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0) -> dict[str, float]:
+    """Fit `model` (PPO on a VecNormalize env) to `demos`; returns the final losses."""
+    import torch
+
+    venv = model.get_vec_normalize_env()
+    if venv is not None and venv.norm_obs:
+        venv.obs_rms.mean = demos.obs.mean(axis=0).astype(np.float64)
+        venv.obs_rms.var = demos.obs.var(axis=0).astype(np.float64)
+        venv.obs_rms.count = float(len(demos))
+        obs = venv.normalize_obs(demos.obs)
+    else:
+        obs = demos.obs
+    targets, weights = action_targets(demos.actions, config.balance)
+    returns = demos.discounted_returns(model.gamma).astype(np.float32)
+    policy = model.policy
+    policy.set_training_mode(True)
+    tensors = [torch.as_tensor(a, device=policy.device) for a in (obs.astype(np.float32), targets, weights, returns)]
+    optimizer = torch.optim.Adam(policy.parameters(), lr=config.learning_rate)
+    generator = torch.Generator().manual_seed(seed)
+    n = len(demos)
+    for _ in range(config.epochs):
+        for idx in torch.randperm(n, generator=generator).split(config.batch_size):
+            o, t, w, r = (x[idx] for x in tensors)
+            mean = policy.get_distribution(o).distribution.mean
+            action_loss = (w * (mean - t) ** 2).sum() / w.sum()
+            value_loss = ((policy.predict_values(o).squeeze(-1) - r) ** 2).mean()
+            optimizer.zero_grad()
+            (action_loss + 0.5 * value_loss).backward()
+            optimizer.step()
+    with torch.no_grad():
+        policy.log_std.fill_(config.log_std)
+        o, t, w, r = tensors
+        mean = policy.get_distribution(o).distribution.mean
+        sign_agreement = float(((mean[:, 2] > 0) == (t[:, 2] > 0)).float().mean())
+        final = {"action_mse": float((w * (mean - t) ** 2).sum() / w.sum()),
+                 "value_mse": float(((policy.predict_values(o).squeeze(-1) - r) ** 2).mean()),
+                 "switch_decision_agreement": sign_agreement}
+    policy.set_training_mode(False)
+    return final
