@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import yaml
 
@@ -38,7 +39,7 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     assert trained_run.name.startswith("SnakeAvoid-v0__smoke__1__")
     for name in ("config.yml", "model.zip", "vecnormalize.pkl", "timing.yml", "evaluations.npz", "best/best_model.zip",
-                 "demos.npz"):
+                 "demos.npz", "pretrain.yml"):
         assert (trained_run / name).exists(), name
     assert any((trained_run / "tb").rglob("events.out.tfevents.*"))
     config = yaml.safe_load((trained_run / "config.yml").read_text())
@@ -46,6 +47,7 @@ def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     timing = yaml.safe_load((trained_run / "timing.yml").read_text())
     assert timing["timesteps"] >= 256 and 0 < timing["pretrain_seconds"] < timing["wall_seconds"]
     assert config["hyperparams"]["pretrain"]["episodes"] == 2
+    assert list(np.load(trained_run / "evaluations.npz")["timesteps"][:2]) == [0, 128]  # the clone, then PPO
 
 
 def test_training_help_documents_every_argument() -> None:

@@ -231,7 +231,7 @@ def train(args: Args) -> Path:
 def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> None:
     """Clone planner demonstrations into `model` (train/bc.py): `args.demos`, or `episodes`
     collected on the training families' scenarios (seeds from the block's `seed`, disjoint from
-    the evaluation seeds), saved as run_dir/demos.npz."""
+    the evaluation seeds), saved as run_dir/demos.npz; the fit goes to run_dir/pretrain.yml."""
     from snake_avoid.baselines import Planner
     from snake_avoid.demonstrations import Demonstrations, collect
     from snake_avoid.scenarios import draw_set
@@ -249,9 +249,12 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
                      for s in draw_set(family, int(count), seed + i)]
         demos = collect(Planner(), scenarios, env_kwargs_of(params))
         demos.save(run_dir / "demos.npz")
-    losses = bc.clone(model, demos.successful(), bc.CloneConfig(**block), seed=args.seed)
-    print(f"cloned {len(demos)} demonstrated steps ({demos.success.mean():.0%} of {len(demos.success)} "
-          f"episodes successful): {losses}", flush=True)
+    kept = demos.successful()
+    losses = bc.clone(model, kept, bc.CloneConfig(**block), seed=args.seed)
+    record = {"demonstrated_episodes": len(demos.success), "successful_episodes": len(kept.success),
+              "cloned_steps": len(kept), **losses}
+    (run_dir / "pretrain.yml").write_text(yaml.safe_dump(record, sort_keys=False))
+    print(f"cloned {len(kept)} steps of {len(kept.success)} successful demonstrations: {losses}", flush=True)
 
 
 def _synced_eval_callback() -> type:
@@ -261,6 +264,10 @@ def _synced_eval_callback() -> type:
     from stable_baselines3.common.vec_env import sync_envs_normalization
 
     class SyncedEvalCallbackImpl(EvalCallback):
+        def _on_training_start(self) -> None:
+            super()._on_training_start()
+            self._on_step()  # n_calls = 0: evaluate the starting policy (the clone, if pretrained)
+
         def _on_step(self) -> bool:
             if self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
                 sync_envs_normalization(self.training_env, self.eval_env)
