@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from snake_avoid import OBS_DIM
 from snake_avoid.baselines import Planner, PlannerBudget
 from snake_avoid.demonstrations import Demonstrations, collect
 from snake_avoid.scenarios import draw_set
@@ -21,7 +22,7 @@ def demos() -> Demonstrations:
 
 
 def test_demonstrations_replay_to_the_recorded_observations(demos: Demonstrations) -> None:
-    assert demos.obs.shape == (len(demos), 31) and demos.actions.shape == (len(demos), 3)
+    assert demos.obs.shape == (len(demos), OBS_DIM) and demos.actions.shape == (len(demos), 3)
     assert list(np.unique(demos.episode)) == [0, 1, 2, 3] and demos.success.shape == (4,)
     env = gym.make("SnakeAvoid-v0", reward_axis_weight=0.45)
     for i, scenario in enumerate(draw_set("mixed", 4, 31)):
@@ -36,7 +37,7 @@ def test_demonstrations_replay_to_the_recorded_observations(demos: Demonstration
 
 
 def test_discounted_returns_restart_at_every_episode() -> None:
-    d = Demonstrations(np.zeros((5, 31), np.float32), np.zeros((5, 3), np.float32),
+    d = Demonstrations(np.zeros((5, OBS_DIM), np.float32), np.zeros((5, 3), np.float32),
                        np.array([1.0, 2.0, 3.0, 4.0, 5.0]), np.array([0, 0, 0, 1, 1]), np.array([True, False]))
     np.testing.assert_allclose(d.discounted_returns(0.5), [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3, 3, 4 + 0.5 * 5, 5])
     kept = d.successful()

@@ -8,6 +8,8 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 import pytest
+
+from snake_avoid import OBS_DIM
 from gymnasium.vector import AutoresetMode
 
 from helpers import assert_identical, env_rollout, random_actions
@@ -38,7 +40,7 @@ def assert_matches_singles(steps: list[tuple], singles: list[list[dict[str, Any]
     """Compare a vector run with the single envs' runs step by step; count what happened."""
     counts = {"terminated": 0, "truncated": 0, "autoreset": 0}
     for t, (obs, rewards, terminated, truncated, info) in enumerate(steps):
-        assert obs.dtype == np.float32 and obs.shape == (len(singles), 31)
+        assert obs.dtype == np.float32 and obs.shape == (len(singles), OBS_DIM)
         for i, run in enumerate(singles):
             rec = run[t]
             assert_identical(obs[i], rec["obs"], f"step {t}, env {i}, obs")
@@ -67,7 +69,7 @@ def test_make_vec_returns_native_vector_env(make_vec: Callable[..., Any]) -> Non
     assert venv.num_envs == 3
     assert venv.max_episode_steps == 200  # from the registration
     assert venv.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
-    assert venv.observation_space.shape == (3, 31) and venv.action_space.shape == (3, 3)
+    assert venv.observation_space.shape == (3, OBS_DIM) and venv.action_space.shape == (3, 3)
     assert venv.single_observation_space == gym.make("SnakeAvoid-v0").observation_space
     assert venv.dt == 0.5
 
@@ -191,13 +193,13 @@ def test_sb3_adapter_infos() -> None:
 
     venv = NativeVecEnv(3, seed=4, max_episode_steps=25)
     obs = venv.reset()
-    assert obs.shape == (3, 31) and obs.dtype == np.float32
+    assert obs.shape == (3, OBS_DIM) and obs.dtype == np.float32
     returns, lengths = np.zeros(3), np.zeros(3, dtype=int)
     finished = []
     for a in random_actions(4, 90, (3, 3)):
         venv.step_async(a)
         obs, rewards, dones, infos = venv.step_wait()
-        assert obs.shape == (3, 31) and rewards.dtype == np.float32 and dones.dtype == bool and len(infos) == 3
+        assert obs.shape == (3, OBS_DIM) and rewards.dtype == np.float32 and dones.dtype == bool and len(infos) == 3
         returns += rewards
         lengths += 1
         for i, info in enumerate(infos):
@@ -206,7 +208,7 @@ def test_sb3_adapter_infos() -> None:
                 assert "terminal_observation" not in info and "episode" not in info
                 continue
             term = info["terminal_observation"]
-            assert term.shape == (31,) and term.dtype == np.float32 and venv.observation_space.contains(term)
+            assert term.shape == (OBS_DIM,) and term.dtype == np.float32 and venv.observation_space.contains(term)
             assert not np.array_equal(term, obs[i])  # obs is already the next episode's first
             assert isinstance(info["TimeLimit.truncated"], bool)
             assert info["TimeLimit.truncated"] == (info["episode"]["l"] == 25 and not info["is_success"] and not info["contact"] and not info["numerical_failure"])

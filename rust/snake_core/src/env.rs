@@ -11,7 +11,7 @@ use crate::error::{check_range, SimError, SimResult};
 use crate::geometry::{clearance, Clearance, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
-use crate::trace::{bessel_j, SwitchRule};
+use crate::trace::{bessel_j, Segment, SwitchRule};
 
 /// Clearances beyond this are reported as this, m.
 pub const CLEARANCE_HORIZON: f64 = 5.0;
@@ -21,8 +21,11 @@ pub const RANGE: f64 = 20.0;
 pub const LATERAL: f64 = 10.0;
 /// Obstacles described in the observation.
 pub const OBSTACLE_SLOTS: usize = 2;
+/// Gaits whose traces every obstacle slot previews: the 2 x 2 grid at a = -+0.5 of the action
+/// ranges of (w, L), then the nominal gait.
+pub const PREVIEW_GAITS: usize = 5;
 /// Entries per obstacle slot.
-pub const SLOT_LEN: usize = 10;
+pub const SLOT_LEN: usize = 10 + 3 * PREVIEW_GAITS;
 /// Entries before the obstacle slots.
 pub const BASE_LEN: usize = 11;
 /// Length of the observation vector.
@@ -58,6 +61,21 @@ const SLOT_FIELDS: [Field; SLOT_LEN] = [
     ("trace_dx_near", -LATERAL, LATERAL, "m"),
     ("trace_dx_mid", -LATERAL, LATERAL, "m"),
     ("trace_dx_far", -LATERAL, LATERAL, "m"),
+    ("preview1_dx_near", -LATERAL, LATERAL, "m"),
+    ("preview1_dx_mid", -LATERAL, LATERAL, "m"),
+    ("preview1_dx_far", -LATERAL, LATERAL, "m"),
+    ("preview2_dx_near", -LATERAL, LATERAL, "m"),
+    ("preview2_dx_mid", -LATERAL, LATERAL, "m"),
+    ("preview2_dx_far", -LATERAL, LATERAL, "m"),
+    ("preview3_dx_near", -LATERAL, LATERAL, "m"),
+    ("preview3_dx_mid", -LATERAL, LATERAL, "m"),
+    ("preview3_dx_far", -LATERAL, LATERAL, "m"),
+    ("preview4_dx_near", -LATERAL, LATERAL, "m"),
+    ("preview4_dx_mid", -LATERAL, LATERAL, "m"),
+    ("preview4_dx_far", -LATERAL, LATERAL, "m"),
+    ("nominal_dx_near", -LATERAL, LATERAL, "m"),
+    ("nominal_dx_mid", -LATERAL, LATERAL, "m"),
+    ("nominal_dx_far", -LATERAL, LATERAL, "m"),
 ];
 
 fn field(i: usize) -> &'static Field {
@@ -485,14 +503,16 @@ impl Env {
             .filter(|ob| ob.center[1] + ob.half_extents()[1] + r >= tail_y)
             .take(OBSTACLE_SLOTS);
         let j0 = bessel_j(gait.w)[0];
+        let trace_x = |y: f64| {
+            let guess = eta + (y - head[1]) / j0;
+            sim.trace().position(sim.trace().eta_at_y(y, guess))[0]
+        };
+        let previews = self.preview_segments();
         for (slot, ob) in upcoming.enumerate() {
             let base = BASE_LEN + slot * SLOT_LEN;
             let [hw, hd] = ob.half_extents();
-            let trace_dx = |y: f64| {
-                let guess = eta + (y - head[1]) / j0;
-                let e = sim.trace().eta_at_y(y, guess);
-                sim.trace().position(e)[0] - ob.center[0]
-            };
+            let edges = [ob.center[1] - hd, ob.center[1], ob.center[1] + hd];
+            let trace_dx = |y: f64| trace_x(y) - ob.center[0];
             o[base] = 1.0;
             o[base + 1] = ob.center[0] - head[0];
             o[base + 2] = ob.center[1] - head[1];
@@ -503,11 +523,41 @@ impl Env {
             o[base + 7] = trace_dx(ob.center[1] - hd);
             o[base + 8] = trace_dx(ob.center[1]);
             o[base + 9] = trace_dx(ob.center[1] + hd);
+            for (g, preview) in previews.iter().enumerate() {
+                for (e, &y) in edges.iter().enumerate() {
+                    // Before the switch point the trace is today's; a failed preview reads 0.
+                    o[base + 10 + 3 * g + e] = match preview {
+                        Some(seg) if y > seg.start_xy[1] => {
+                            let guess = seg.eta_start + (y - seg.start_xy[1]) / seg.bessel_j0();
+                            seg.position(seg.eta_at_y(y, guess))[0] - ob.center[0]
+                        }
+                        Some(_) => trace_dx(y),
+                        None => f64::NAN,
+                    };
+                }
+            }
         }
         for (i, (value, out)) in o.iter().zip(out.iter_mut()).enumerate() {
             let (_, lo, hi, _) = *field(i);
             *out = if value.is_finite() { value.clamp(lo, hi) as f32 } else { 0.0 };
         }
+    }
+
+    /// The segments that switching now to each preview gait would start (continuity-preserving,
+    /// paper eq. 12 Case 2, deferred to the first feasible point as a switch would be). The gait
+    /// in force previews its own trace: the rule keeps theta_d and its slope.
+    fn preview_segments(&self) -> [Option<Segment>; PREVIEW_GAITS] {
+        let lerp = |r: [f64; 2], a: f64| r[0] + 0.5 * (a + 1.0) * (r[1] - r[0]);
+        let grid = |i: usize| Gait {
+            w: lerp(self.cfg.w_range, if i < 2 { -0.5 } else { 0.5 }),
+            quarter_length: lerp(self.cfg.l_range, if i % 2 == 0 { -0.5 } else { 0.5 }),
+        };
+        let sim = &self.sim;
+        std::array::from_fn(|i| {
+            let gait = if i + 1 < PREVIEW_GAITS { grid(i) } else { self.cfg.nominal };
+            let eta_sw = sim.gait().next_feasible_point(sim.eta(), gait.w);
+            sim.trace().segment_if_switched(eta_sw, gait).ok()
+        })
     }
 
     /// Where the axis would lie if the nominal gait were resumed now (continuity-preserving,

@@ -175,6 +175,32 @@ impl Segment {
     }
 }
 
+impl Segment {
+    /// J_0(w): forward progress per metre of this segment's trace.
+    pub fn bessel_j0(&self) -> f64 {
+        self.bessel[0]
+    }
+
+    /// eta at which this segment's curve, extrapolated in its own gait, reaches height `y`.
+    pub fn eta_at_y(&self, y: f64, eta_guess: f64) -> f64 {
+        solve_eta_at_y(y, eta_guess, |eta| self.position(eta)[1], |eta| self.gait.angle(eta))
+    }
+}
+
+/// eta with y(eta) = `y` for a curve of heading theta(eta) (monotonic in y for |theta| < pi/2):
+/// Newton steps on y(eta) - y = 0 with y' = cos theta (paper eq. 3), from `eta_guess`.
+fn solve_eta_at_y(y: f64, eta_guess: f64, height: impl Fn(f64) -> f64, angle: impl Fn(f64) -> f64) -> f64 {
+    let mut eta = eta_guess;
+    for _ in 0..8 {
+        let err = height(eta) - y;
+        eta -= err / angle(eta).cos();
+        if err.abs() < 1e-10 {
+            break;
+        }
+    }
+    eta
+}
+
 /// Call f(m, sin(m u), cos(m u)) for m = 1..BESSEL_TERMS (Chebyshev recurrence from one sincos).
 #[inline]
 fn for_multiples(u: f64, mut f: impl FnMut(usize, f64, f64)) {
@@ -248,12 +274,18 @@ impl Trace {
         Ok(self.last())
     }
 
+    /// The segment that a switch at `eta_sw` (at or after the last segment's start) to `gait`
+    /// (continuous rule) would start, without changing the trace.
+    pub fn segment_if_switched(&self, eta_sw: f64, gait: Gait) -> SimResult<Segment> {
+        let last = self.last();
+        let psi = last.gait.switched_phase(eta_sw, gait, SwitchRule::Continuous)?;
+        Ok(Segment::new(eta_sw, Serpenoid::new(gait, psi), last.position(eta_sw)))
+    }
+
     /// Axis x of the segment that a switch at `eta_sw` to `gait` (continuous rule) would start,
     /// without changing the trace.
     pub fn axis_if_switched(&self, eta_sw: f64, gait: Gait) -> SimResult<f64> {
-        let last = self.last();
-        let psi = last.gait.switched_phase(eta_sw, gait, SwitchRule::Continuous)?;
-        Ok(Segment::new(eta_sw, Serpenoid::new(gait, psi), last.position(eta_sw)).axis_x)
+        Ok(self.segment_if_switched(eta_sw, gait)?.axis_x)
     }
 
     /// Move the whole trace by `dx` across the course.
@@ -278,17 +310,9 @@ impl Trace {
     }
 
     /// eta at which the trace reaches height `y` (the curve is monotonic in y for w < pi/2),
-    /// searched from `eta_guess` by Newton steps on y(eta) - y = 0, y' = cos theta_d.
+    /// searched from `eta_guess`.
     pub fn eta_at_y(&self, y: f64, eta_guess: f64) -> f64 {
-        let mut eta = eta_guess;
-        for _ in 0..8 {
-            let err = self.position(eta)[1] - y;
-            eta -= err / self.angle_derivs(eta).0.cos();
-            if err.abs() < 1e-10 {
-                break;
-            }
-        }
-        eta
+        solve_eta_at_y(y, eta_guess, |eta| self.position(eta)[1], |eta| self.angle_derivs(eta).0)
     }
 
     /// Distance from `point` to the curve between `eta_from` and `eta_to`: the nearest chord of a
