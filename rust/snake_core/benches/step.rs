@@ -7,7 +7,8 @@
 //! step, env steps for a batch step.
 //!
 //! Instruction counting: with `SNAKE_BENCH_STEPS=N` (and optionally `SNAKE_BENCH_N`, default 10)
-//! the binary skips criterion and runs N plain `Simulator::step()` calls, so
+//! the binary skips criterion and runs N plain `Simulator::step()` calls, or with
+//! `SNAKE_BENCH_CONTACT=1` N steps of (b), each followed by its clearance check, so
 //!
 //! ```text
 //! SNAKE_BENCH_STEPS=1000  valgrind --tool=callgrind target/release/deps/step-* --bench
@@ -22,7 +23,7 @@ use std::time::{Duration, Instant};
 use criterion::{BenchmarkId, Criterion, SamplingMode, Throughput};
 use snake_core::batch::{BatchEnv, Command};
 use snake_core::env::{Env, EnvConfig, StepInfo, OBS_DIM};
-use snake_core::geometry::{clearance, Obstacle, Scenario, Shape};
+use snake_core::geometry::{clearance, Clearance, Obstacle, Scenario, Shape};
 use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator};
 
 const SIZES: [usize; 4] = [5, 10, 20, 40];
@@ -71,39 +72,64 @@ fn rk4_step(c: &mut Criterion) {
     group.finish();
 }
 
-/// (b) One step plus the clearance check the env does after every step. The robot is put back at
-/// its start every `RESTART` steps (outside the timing) so it stays among the obstacles.
+/// The robot of (b) among `side_obstacles(5.0)` (on the course line, clear of them), put back at its start every `RESTART` steps
+/// (5 s, 2.5 m of travel) so it stays among the obstacles.
+struct AmongObstacles {
+    start: Simulator,
+    sim: Simulator,
+    scenario: Scenario,
+    points: Vec<[f64; 2]>,
+    since_restart: u64,
+}
+
+impl AmongObstacles {
+    const RESTART: u64 = 1000;
+
+    fn new(n: usize) -> Self {
+        // On the course line, as the env starts it: the gait sways to one side of its head.
+        let mut start = simulator(n);
+        start.shift_x(-start.trace().last().axis_x);
+        Self { sim: start.clone(), start, scenario: side_obstacles(5.0), points: vec![[0.0; 2]; n + 1], since_restart: 0 }
+    }
+
+    /// Restart if due, then the number of steps (at most `left`) before the next restart.
+    fn chunk(&mut self, left: u64) -> u64 {
+        if self.since_restart == Self::RESTART {
+            self.sim.clone_from(&self.start);
+            self.since_restart = 0;
+        }
+        let chunk = left.min(Self::RESTART - self.since_restart);
+        self.since_restart += chunk;
+        chunk
+    }
+
+    /// One step and the clearance check after it.
+    fn step(&mut self) -> Clearance {
+        self.sim.step().expect("step");
+        self.sim.body_points_into(&mut self.points);
+        clearance(&self.points, self.sim.robot().half_width, &self.scenario, snake_core::env::CLEARANCE_HORIZON)
+    }
+}
+
+/// (b) One step plus the clearance check the env does after every step, among obstacles (the
+/// restarts are outside the timing).
 fn rk4_step_with_contact(c: &mut Criterion) {
-    const RESTART: u64 = 1000; // 5 s, 2.5 m of travel
     let mut group = c.benchmark_group("rk4_step_with_contact");
     group.sample_size(30).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
     for n in SIZES {
         group.throughput(Throughput::Elements(n as u64));
         group.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, &n| {
-            let start = simulator(n);
-            let scenario = side_obstacles(5.0);
-            let r = start.robot().half_width;
-            let mut sim = start.clone();
-            let mut points = vec![[0.0; 2]; n + 1];
-            let mut since_restart = 0;
+            let mut run = AmongObstacles::new(n);
             b.iter_custom(|iters| {
                 let mut total = Duration::ZERO;
                 let mut left = iters;
                 while left > 0 {
-                    if since_restart == RESTART {
-                        sim.clone_from(&start);
-                        since_restart = 0;
-                    }
-                    let chunk = left.min(RESTART - since_restart);
+                    let chunk = run.chunk(left);
                     let t0 = Instant::now();
                     for _ in 0..chunk {
-                        sim.step().expect("step");
-                        sim.body_points_into(&mut points);
-                        let c = clearance(&points, r, &scenario, snake_core::env::CLEARANCE_HORIZON);
-                        black_box(c);
+                        black_box(run.step());
                     }
                     total += t0.elapsed();
-                    since_restart += chunk;
                     left -= chunk;
                 }
                 total
@@ -198,17 +224,33 @@ fn thread_cpu_ns() -> Option<u64> {
     text.split_whitespace().next()?.parse().ok()
 }
 
-/// Plain steps for instruction counting (see the module docs); also prints the CPU time per step.
+/// Steps for instruction counting (see the module docs); also prints the CPU time per step.
 fn count_steps(steps: u64) {
     let n = std::env::var("SNAKE_BENCH_N").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
-    let mut sim = simulator(n);
+    let contact = std::env::var("SNAKE_BENCH_CONTACT").is_ok_and(|s| s == "1");
     let start = thread_cpu_ns();
-    for _ in 0..steps {
-        sim.step().expect("step");
-    }
+    let (state, what) = if contact {
+        let mut run = AmongObstacles::new(n);
+        let mut min_clearance = f64::INFINITY;
+        let mut left = steps;
+        while left > 0 {
+            let chunk = run.chunk(left);
+            for _ in 0..chunk {
+                min_clearance = min_clearance.min(run.step().min);
+            }
+            left -= chunk;
+        }
+        (run.sim.state().to_vec(), format!("steps with contact checks, min clearance {min_clearance:.17e}"))
+    } else {
+        let mut sim = simulator(n);
+        for _ in 0..steps {
+            sim.step().expect("step");
+        }
+        (sim.state().to_vec(), "steps".to_string())
+    };
     let cpu = thread_cpu_ns().zip(start).map(|(b, a)| (b - a) as f64 / steps.max(1) as f64);
-    let checksum: f64 = sim.state().iter().sum();
-    println!("n = {n}, {steps} steps, state checksum {checksum:.17e}");
+    let checksum: f64 = state.iter().sum();
+    println!("n = {n}, {steps} {what}, state checksum {checksum:.17e}");
     if let Some(ns) = cpu {
         println!("thread CPU time {ns:.1} ns/step");
     }
