@@ -3,8 +3,13 @@
 //! Every link is a capsule: its centre segment thickened by the body half-width r. An obstacle is
 //! an axis-aligned rectangle or a circle; a corridor (a pipe or duct, paper Fig. 3-4) is a pair of
 //! walls at x = +-W/2. Clearance is the signed gap between the body surface and the nearest
-//! obstacle or wall; contact is clearance <= 0. Obstacles whose bounding box is farther from the
-//! body's bounding box than the best clearance so far are skipped without exact tests.
+//! obstacle or wall; contact is clearance <= 0.
+//!
+//! Exact capsule distances are only computed where they could matter. Bounding boxes give lower
+//! bounds of the distances: an obstacle whose box is farther from the body's box than the best
+//! clearance so far is skipped, and so is, within an obstacle still in question, a link whose
+//! own box shows it can neither touch the obstacle nor beat the best clearance so far. Both
+//! skips leave the result exactly as the exhaustive search has it (tested against it).
 
 use crate::error::{check_range, SimError, SimResult};
 use crate::trace::point_segment;
@@ -150,9 +155,8 @@ impl Clearance {
     }
 }
 
-/// Clearance of the capsule chain through `points` (link i spans points i, i+1) of radius `r`,
-/// looking no farther than `horizon` metres (larger gaps are reported as `horizon`).
-pub fn clearance(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizon: f64) -> Clearance {
+/// Smallest and largest coordinates of `points`.
+fn bounding_box(points: &[[f64; 2]]) -> ([f64; 2], [f64; 2]) {
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for p in points {
         for k in 0..2 {
@@ -160,22 +164,78 @@ pub fn clearance(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizon: f64)
             hi[k] = hi[k].max(p[k]);
         }
     }
+    (lo, hi)
+}
+
+/// The larger and the smaller of two numbers that are not NaN, as one instruction each
+/// (`f64::max` and `f64::min` also handle NaN).
+#[inline(always)]
+fn larger(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+#[inline(always)]
+fn smaller(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// Distance between the bounding box of points a and b and the box [lo, hi] (0 if they
+/// overlap): a lower bound of the distance between anything in the first box (the segment ab,
+/// or the body if a and b are its box's corners) and anything in the second.
+#[inline(always)]
+fn box_gap(a: [f64; 2], b: [f64; 2], lo: [f64; 2], hi: [f64; 2]) -> f64 {
+    let axis = |k: usize| {
+        // The second box's lower edge less the first's upper one, or the first's lower edge less
+        // the second's upper one (at most one is positive).
+        let below = smaller(lo[k] - a[k], lo[k] - b[k]);
+        let above = smaller(a[k] - hi[k], b[k] - hi[k]);
+        larger(larger(below, above), 0.0)
+    };
+    let (gx, gy) = (axis(0), axis(1));
+    (gx * gx + gy * gy).sqrt()
+}
+
+/// Relative rounding slack of a computed box gap against a computed exact distance. Both are
+/// within a few ulps (~1e-16) of the coordinates involved of the true values, and the true box
+/// gap never exceeds the true distance; 1e-12 of the coordinates' size covers the rounding
+/// thousands of times over, so a box gap less this slack never exceeds the computed distance.
+const BOX_GAP_SLACK: f64 = 1e-12;
+
+/// Clearance of the capsule chain through `points` (link i spans points i, i+1) of radius `r`,
+/// looking no farther than `horizon` metres (larger gaps are reported as `horizon`).
+pub fn clearance(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizon: f64) -> Clearance {
+    let (lo, hi) = bounding_box(points);
     let mut out = Clearance { min: horizon, obstacle_contact: false, wall_contact: false };
     if let Some(half) = scenario.corridor_half_width {
         let gap = (half - hi[0]).min(half + lo[0]) - r;
         out.wall_contact = gap <= 0.0;
         out.min = out.min.min(gap);
     }
+    let body_size = lo[0].abs().max(lo[1].abs()).max(hi[0].abs()).max(hi[1].abs());
     for o in &scenario.obstacles {
         let h = o.half_extents();
-        // Bounding-box gap: a lower bound of the exact distance.
-        let gx = ((o.center[0] - h[0]) - hi[0]).max(lo[0] - (o.center[0] + h[0])).max(0.0);
-        let gy = ((o.center[1] - h[1]) - hi[1]).max(lo[1] - (o.center[1] + h[1])).max(0.0);
-        if (gx * gx + gy * gy).sqrt() - r >= out.min {
+        let (o_lo, o_hi) = ([o.center[0] - h[0], o.center[1] - h[1]], [o.center[0] + h[0], o.center[1] + h[1]]);
+        if box_gap(lo, hi, o_lo, o_hi) - r >= out.min {
             continue;
         }
+        let slack = BOX_GAP_SLACK * (1.0 + body_size + o.center[0].abs().max(o.center[1].abs()) + h[0].max(h[1]));
         for pair in points.windows(2) {
-            let gap = o.segment_distance(pair[0], pair[1]) - r;
+            // A lower bound of the link's distance: the gap between its bounding box and the
+            // obstacle's. If it shows the gap positive and no smaller than the best so far, the
+            // exact gap could change neither the minimum nor the contact flag.
+            let (a, b) = (pair[0], pair[1]);
+            let bound = (box_gap(a, b, o_lo, o_hi) - slack) - r;
+            if bound > 0.0 && bound >= out.min {
+                continue;
+            }
+            let gap = o.segment_distance(a, b) - r;
             if gap < out.min {
                 out.min = gap;
             }
