@@ -53,17 +53,6 @@ def check_family(family: str) -> str:
     return family
 
 
-def episode_info(info: dict[str, Any], stats: dict[str, Any]) -> dict[str, Any]:
-    """The step info with the episode totals that every step reports."""
-    info["switches"] = stats["switches"]
-    info["energy"] = stats["energy"]
-    info["clearance"] = info["min_clearance"]
-    info["episode_min_clearance"] = stats["min_clearance"]
-    info["axis_offset"] = stats["axis_offset"]
-    info["extra_path"] = stats["extra_path"]
-    return info
-
-
 class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     r"""
     ## Description
@@ -211,9 +200,8 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: Any) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         a = check_action(action)
-        obs, reward, terminated, info = self._core.step(a)
+        obs, reward, terminated, info = self._core.step(a)  # info has the episode totals too
         self._actions.append(a)
-        episode_info(info, self._core.stats())
         if self.render_mode == "human":
             self.render()
         return obs, float(reward), bool(terminated), False, info

@@ -139,11 +139,6 @@ class SnakeAvoidVectorEnv(VectorEnv):
         rewards = np.where(was_reset, 0.0, rewards)
         terminated = terminated & ~was_reset
         done = terminated | truncated
-        stats = [self._core.stats(i) for i in range(self.num_envs)]
-        for key in ("switches", "energy", "axis_offset", "extra_path"):
-            info[key] = np.array([s[key] for s in stats])
-        info["episode_min_clearance"] = np.array([s["min_clearance"] for s in stats])
-        info["clearance"] = info["min_clearance"]
         if mode == AutoresetMode.SAME_STEP and done.any():
             info["final_obs"] = obs.copy()
             info["final_info"] = {k: v.copy() for k, v in info.items() if k != "final_obs"}

@@ -332,7 +332,8 @@ fn env_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(d)
 }
 
-fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>> {
+/// The info of a step of `env`: the step's entries, then the episode totals.
+fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     for (k, v) in info_fields(i) {
         d.set_item(k, v)?;
@@ -340,7 +341,19 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo) -> PyResult<Bound<'py, PyDict>>
     for (k, v) in info_flags(i) {
         d.set_item(k, v)?;
     }
+    d.set_item("clearance", i.min_clearance)?;
+    d.set_item("switches", env.stats().switches)?;
+    for (k, v) in episode_totals(env) {
+        d.set_item(k, v)?;
+    }
     Ok(d)
+}
+
+/// Episode totals that every step's info carries (besides `switches`).
+fn episode_totals(env: &CoreEnv) -> [(&'static str, f64); 4] {
+    let s = env.stats();
+    [("energy", s.energy), ("episode_min_clearance", s.min_clearance), ("axis_offset", env.axis_offset()),
+     ("extra_path", s.extra_path)]
 }
 
 fn info_fields(i: &StepInfo) -> [(&'static str, f64); 9] {
@@ -418,7 +431,7 @@ impl Env {
     fn step<'py>(&mut self, py: Python<'py>, action: (f64, f64, f64)) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>)> {
         let env = &mut self.env;
         let info = py.detach(|| env.step([action.0, action.1, action.2])).map_err(to_py)?;
-        Ok((self.observation(py), info.reward(), info.terminated, info_dict(py, &info)?))
+        Ok((self.observation(py), info.reward(), info.terminated, info_dict(py, &info, &self.env)?))
     }
 
     fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
@@ -554,6 +567,15 @@ impl BatchEnv {
         for k in 0..info_flags(&StepInfo::default()).len() {
             let name = info_flags(&infos[0])[k].0;
             let col: Vec<bool> = infos.iter().map(|i| info_flags(i)[k].1).collect();
+            info.set_item(name, col.into_pyarray(py))?;
+        }
+        info.set_item("clearance", info.get_item("min_clearance")?)?;
+        let envs = self.batch.envs();
+        let switches: Vec<u64> = envs.iter().map(|e| e.stats().switches).collect();
+        info.set_item("switches", switches.into_pyarray(py))?;
+        for k in 0..episode_totals(&envs[0]).len() {
+            let name = episode_totals(&envs[0])[k].0;
+            let col: Vec<f64> = envs.iter().map(|e| episode_totals(e)[k].1).collect();
             info.set_item(name, col.into_pyarray(py))?;
         }
         let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
