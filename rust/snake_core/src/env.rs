@@ -319,23 +319,27 @@ impl Env {
             stats: EpisodeStats::default(),
             done: false,
         };
-        env.reset(None, phase)?;
+        env.begin_episode();
         Ok(env)
     }
 
     /// Start a new episode (optionally in a new scenario). On error nothing changes.
     pub fn reset(&mut self, scenario: Option<Scenario>, phase: f64) -> SimResult<()> {
-        let sim = start(&self.cfg, phase)?;
-        self.sim = sim;
+        self.sim = start(&self.cfg, phase)?;
         if let Some(s) = scenario {
             self.scenario = s;
         }
+        self.begin_episode();
+        Ok(())
+    }
+
+    /// Zero the episode's state for the robot just placed at its start.
+    fn begin_episode(&mut self) {
         self.path_rate = 0.0;
         self.done = false;
         self.sim.body_points_into(&mut self.points);
         self.last_clearance = self.measure();
         self.stats = EpisodeStats { min_clearance: self.last_clearance.min, ..EpisodeStats::default() };
-        Ok(())
     }
 
     pub fn config(&self) -> &EnvConfig {
