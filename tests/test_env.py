@@ -74,7 +74,7 @@ def test_make_with_module_prefix_in_fresh_process() -> None:
         "obs, r, term, trunc, info = env.step(env.action_space.sample())\n"
         "print(env.spec.id, env.spec.max_episode_steps, obs.shape)\n"
     )
-    assert run_python(code) == "SnakeAvoid-v0 200 (61,)"
+    assert run_python(code) == "SnakeAvoid-v0 200 (86,)"
 
 
 def test_registration_is_idempotent() -> None:
@@ -90,7 +90,7 @@ def test_registration_is_idempotent() -> None:
 
 
 def test_spaces(env: gym.Env) -> None:
-    assert env.observation_space.shape == (snake_avoid.OBS_DIM,) == (61,)
+    assert env.observation_space.shape == (snake_avoid.OBS_DIM,) == (86,)
     assert env.observation_space.dtype == np.float32
     assert env.action_space.shape == (3,) and env.action_space.dtype == np.float32
     assert np.all(env.action_space.low == -1.0) and np.all(env.action_space.high == 1.0)
@@ -102,6 +102,23 @@ def slot_entries(obs: np.ndarray, slot: int, prefix: str) -> np.ndarray:
 
     names = [f[0] for f in OBSERVATION_FIELDS]
     return obs[[names.index(f"obstacle{slot}_{prefix}_dx_{edge}") for edge in ("near", "mid", "far")]]
+
+
+def test_a_slalom_shows_all_three_obstacles_nearest_first(make_env: Callable[..., gym.Env]) -> None:
+    # The body spans ~8.6 m along the course: the head must see the third obstacle while the tail
+    # is still beside the first.
+    from snake_avoid.env import OBSERVATION_FIELDS
+
+    names = [f[0] for f in OBSERVATION_FIELDS]
+    env = make_env(scenario_family="slalom")
+    obs, _ = env.reset(seed=1)  # the nominal gait passes the first two obstacles of this one
+    dy = [obs[names.index(f"obstacle{s}_dy_head")] for s in (1, 2, 3)]
+    assert [obs[names.index(f"obstacle{s}_present")] for s in (1, 2, 3)] == [1, 1, 1]
+    assert 0 < dy[0] < dy[1] < dy[2]
+    while obs[names.index("obstacle1_dy_head")] > -5:  # until the head is 5 m past the first obstacle
+        obs, _, terminated, truncated, _ = env.step(NOMINAL)
+        assert not (terminated or truncated)
+    assert obs[names.index("obstacle3_present")] == 1
 
 
 PREVIEW_GAITS = {"preview1": (0.5375, 1.75), "preview2": (0.5375, 3.25), "preview3": (0.9125, 1.75),

@@ -127,3 +127,16 @@ def test_tuned_handtuned_constants_record_their_command() -> None:
     record = json.loads(HANDTUNED_FILE.read_text())
     assert record["command"].startswith("python -m train.tune_handtuned")
     assert set(record["constants"]) == {"w", "L", "trigger"}
+
+
+def test_shipped_policy_acts_in_the_current_env() -> None:
+    # The shipped policy must match today's observation layout (it is what evaluation uses).
+    from snake_avoid.evaluation import SHIPPED_POLICY, make_policy
+
+    meta = json.loads((SHIPPED_POLICY / "meta.json").read_text())
+    assert meta["command"].startswith("python -m train.ppo") and meta["commit"]
+    policy = make_policy("ppo")
+    env = gym.make("SnakeAvoid-v0")
+    episode = run_episode(env, policy, draw_set("open", 1, 4)[0])
+    assert episode.steps > 5
+    assert policy.model.observation_space.shape == env.observation_space.shape

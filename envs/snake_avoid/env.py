@@ -82,8 +82,8 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     gait.
 
     ## Observation Space
-    `Box(float32)` of 61 entries (`snake_avoid.env.OBSERVATION_FIELDS` lists name, low, high,
-    unit). Slots describe the first two obstacles whose far edge the tail has not passed, nearest
+    `Box(float32)` of 86 entries (`snake_avoid.env.OBSERVATION_FIELDS` lists name, low, high,
+    unit). Slots describe the first three obstacles whose far edge the tail has not passed, nearest
     first (all zeros if absent). "Trace" is the designed trace continued in the current gait; a
     "preview" is the trace if the agent switched now (continuity-preserving, deferred as a switch
     would be) to one of five gaits: (w, L) at action (-+0.5, -+0.5), i.e. w in {0.54, 0.91} rad

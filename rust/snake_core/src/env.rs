@@ -19,8 +19,10 @@ pub const CLEARANCE_HORIZON: f64 = 5.0;
 pub const RANGE: f64 = 20.0;
 /// Lateral offsets are clipped to +-this, m.
 pub const LATERAL: f64 = 10.0;
-/// Obstacles described in the observation.
-pub const OBSTACLE_SLOTS: usize = 2;
+/// Obstacles described in the observation. Three: the body (10 links of 2l = 1 m) spans ~8.6 m
+/// along the course, so in a slalom (obstacles 4.5-6.5 m apart) the tail is still beside the
+/// first obstacle when the head needs to see the third.
+pub const OBSTACLE_SLOTS: usize = 3;
 /// Gaits whose traces every obstacle slot previews: the 2 x 2 grid at a = -+0.5 of the action
 /// ranges of (w, L), then the nominal gait.
 pub const PREVIEW_GAITS: usize = 5;
