@@ -140,3 +140,11 @@ def test_shipped_policy_acts_in_the_current_env() -> None:
     episode = run_episode(env, policy, draw_set("open", 1, 4)[0])
     assert episode.steps > 5
     assert policy.model.observation_space.shape == env.observation_space.shape
+
+
+def test_main_job_trains_then_prints_the_comparison(tmp_path: Path) -> None:
+    out = run("-m", "train.main", "--total-timesteps", "256", "--demo-episodes", "2", "--episodes", "2",
+              "--out", str(tmp_path / "eval"), "--runs-dir", str(tmp_path / "runs")).stdout
+    for name in ("ppo:" + str(tmp_path / "runs"), "handtuned", "planner", "no_switch", "95% CI"):
+        assert name in out, name
+    assert (tmp_path / "eval" / "report.json").exists()

@@ -10,7 +10,10 @@ SnakeAvoid-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3.0e-4  # linear decay to 0 (Zoo notation)
+  # Linear decay to 0 (Zoo notation). 1e-4 rather than the Zoo's 3e-4: PPO fine-tunes a cloned
+  # policy, and at 3e-4 it un-learned the clone (periodic evaluation 0.80 at 0 steps, ~0.77 from
+  # 0.1M to 3M steps); at 1e-4 it rose to 0.875 by 1.5M (our runs of 2026-12-13).
+  learning_rate: lin_1.0e-4
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
