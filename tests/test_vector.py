@@ -110,6 +110,24 @@ def test_thread_count_does_not_change_results(make_vec: Callable[..., Any]) -> N
     assert sum(int(s[2].sum()) for s in one[1:]) >= 5  # episodes did end
 
 
+def test_unobserved_batch_steps_give_the_same_results() -> None:
+    # The planner steps its candidates without observations; nothing else may change.
+    from snake_avoid import _core
+    from snake_avoid.env import CORE_DEFAULTS
+    from snake_avoid.scenarios import draw_set
+
+    specs = [s.core() for s in draw_set("mixed", 4, 3)]
+    observed, blind = (_core.BatchEnv(dict(CORE_DEFAULTS), specs, 2) for _ in range(2))
+    for a in random_actions(3, 12, (4, 3)):
+        actions = a.astype(np.float64)
+        obs, r1, t1, i1 = observed.step(actions, [None] * 4, [True] * 4)
+        none, r2, t2, i2 = blind.step(actions, [None] * 4, [True] * 4, observe=False)
+        assert obs.shape == (4, OBS_DIM) and none is None
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(t1, t2)
+        assert i1.keys() == i2.keys() and all(np.array_equal(i1[k], i2[k]) for k in i1)
+
+
 def test_vector_reset_with_seed_list_and_pinned_scenario(make_vec: Callable[..., Any], pass_scenario: dict) -> None:
     venv = make_vec(2)
     obs_a, _ = venv.reset(seed=[7, 8])

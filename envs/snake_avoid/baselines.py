@@ -200,7 +200,7 @@ class Planner:
         passed = np.zeros(k, dtype=bool)
         ends = np.full(k, horizon)
         for t in range(horizon):
-            _, _, terminated, info = batch.step(stacked[:, t], [None] * k, alive.tolist())
+            _, _, terminated, info = batch.step(stacked[:, t], [None] * k, alive.tolist(), observe=False)
             crossed = alive & (batch.tail_y() > finish) & ~info["contact"] & ~info["numerical_failure"]
             passed |= crossed
             ends[crossed] = t + 1

@@ -1,5 +1,6 @@
 //! Criterion benchmarks of the hot paths: one RK4 step of the controlled robot, the same with the
-//! per-step clearance check, one env step (a decision of 100 RK4 steps) and a batch step.
+//! per-step clearance check, one env step (a decision of 50 RK4 steps), a batch step and the
+//! observation.
 //!
 //! `cargo bench -p snake_core --bench step` runs the whole suite in about two minutes (short
 //! samples: the machine is shared, so compare medians, and prefer instruction counts for small
@@ -148,7 +149,7 @@ fn env_scenario() -> Scenario {
     side_obstacles(200.0)
 }
 
-/// (c) One `Env::step` (100 RK4 steps with the clearance check after each) that never switches.
+/// (c) One `Env::step` (50 RK4 steps by default with the clearance check after each) that never switches.
 /// A finished episode is reset outside the timing.
 fn env_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");
@@ -217,6 +218,23 @@ fn batch_step(c: &mut Criterion) {
     group.finish();
 }
 
+/// (e) `Env::observe` with three obstacles ahead, every slot filled (as in a slalom).
+fn observe(c: &mut Criterion) {
+    let mut group = c.benchmark_group("observe");
+    group.sample_size(20).warm_up_time(Duration::from_millis(300)).measurement_time(Duration::from_secs(2));
+    let slalom = Scenario::new(None, vec![rect(0.5, 6.0, 0.6, 0.8), circle(-0.6, 11.5, 0.4), rect(0.3, 17.0, 0.8, 0.5)])
+        .expect("valid scenario");
+    let env = Env::new(env_config(), slalom, 0.0).expect("env");
+    let mut obs = vec![0.0f32; OBS_DIM];
+    group.bench_function(BenchmarkId::from_parameter(OBS_DIM), |b| {
+        b.iter(|| {
+            env.observe(&mut obs);
+            black_box(&obs);
+        })
+    });
+    group.finish();
+}
+
 /// CPU time this thread has run, ns (Linux schedstat; None elsewhere). Unlike wall time it
 /// barely depends on how busy the machine is.
 fn thread_cpu_ns() -> Option<u64> {
@@ -266,5 +284,6 @@ fn main() {
     rk4_step_with_contact(&mut c);
     env_step(&mut c);
     batch_step(&mut c);
+    observe(&mut c);
     c.final_summary();
 }

@@ -60,6 +60,16 @@ impl BatchEnv {
     /// Run one command per environment, writing observations (len x OBS_DIM) and step infos.
     /// Actions are checked first: on error nothing has changed.
     pub fn step(&mut self, commands: &[Command], obs: &mut [f32], infos: &mut [StepInfo]) -> SimResult<()> {
+        assert_eq!(obs.len(), self.envs.len() * OBS_DIM);
+        self.run(commands, obs.chunks_mut(OBS_DIM).map(Some).collect(), infos)
+    }
+
+    /// `step` without the observations, for callers that only need infos and stats (planners).
+    pub fn step_unobserved(&mut self, commands: &[Command], infos: &mut [StepInfo]) -> SimResult<()> {
+        self.run(commands, self.envs.iter().map(|_| None).collect(), infos)
+    }
+
+    fn run(&mut self, commands: &[Command], obs: Vec<Option<&mut [f32]>>, infos: &mut [StepInfo]) -> SimResult<()> {
         assert_eq!(commands.len(), self.envs.len());
         for c in commands {
             if let Command::Step(a) = c {
@@ -72,7 +82,7 @@ impl BatchEnv {
                 }
             }
         }
-        let work = |(((env, command), obs), info): (((&mut Env, &Command), &mut [f32]), &mut StepInfo)| {
+        let work = |(((env, command), obs), info): (((&mut Env, &Command), Option<&mut [f32]>), &mut StepInfo)| {
             let result = match command {
                 Command::Step(a) => env.step(*a).map(|i| *info = i),
                 Command::Reset(scenario, phase) => {
@@ -84,10 +94,12 @@ impl BatchEnv {
                     Ok(())
                 }
             };
-            env.observe(obs);
+            if let Some(obs) = obs {
+                env.observe(obs);
+            }
             result
         };
-        let jobs = self.envs.iter_mut().zip(commands).zip(obs.chunks_mut(OBS_DIM)).zip(infos.iter_mut());
+        let jobs = self.envs.iter_mut().zip(commands).zip(obs).zip(infos.iter_mut());
         match &self.pool {
             None => jobs.map(work).collect::<SimResult<Vec<()>>>()?,
             Some(pool) => pool.install(|| {

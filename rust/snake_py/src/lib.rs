@@ -529,15 +529,17 @@ impl BatchEnv {
 
     /// Step every environment: `actions` (N x 3); `resets[i]`, if not None, restarts env i in
     /// that scenario instead; `active[i]` false leaves env i untouched (observed only). Returns (obs (N x D) float32, rewards (N,), terminated (N,), info)
-    /// with info a dict of arrays.
+    /// with info a dict of arrays; with `observe` false obs is None (planners need no observation).
     #[allow(clippy::type_complexity)]
+    #[pyo3(signature = (actions, resets, active, observe=true))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
         resets: Vec<Option<ResetSpec>>,
         active: Vec<bool>,
-    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
+        observe: bool,
+    ) -> PyResult<(Option<Bound<'py, PyArray2<f32>>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
         let n = self.batch.len();
         let a = actions.as_array();
         if a.shape() != [n, 3] {
@@ -554,10 +556,11 @@ impl BatchEnv {
                 None => Command::Observe,
             });
         }
-        let mut obs = vec![0.0f32; n * OBS_DIM];
+        let mut obs = vec![0.0f32; if observe { n * OBS_DIM } else { 0 }];
         let mut infos = vec![StepInfo::default(); n];
         let batch = &mut self.batch;
-        py.detach(|| batch.step(&commands, &mut obs, &mut infos)).map_err(to_py)?;
+        py.detach(|| if observe { batch.step(&commands, &mut obs, &mut infos) } else { batch.step_unobserved(&commands, &mut infos) })
+            .map_err(to_py)?;
         let info = PyDict::new(py);
         for k in 0..info_fields(&StepInfo::default()).len() {
             let name = info_fields(&infos[0])[k].0;
@@ -580,7 +583,7 @@ impl BatchEnv {
         }
         let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
         let terminated: Vec<bool> = infos.iter().map(|i| i.terminated).collect();
-        let obs = Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py);
+        let obs = observe.then(|| Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py));
         Ok((obs, rewards.into_pyarray(py), terminated.into_pyarray(py), info))
     }
 

@@ -2,7 +2,7 @@ args:
   env_id: SnakeAvoid-v0
   exp_name: ship
   seed: 1
-  total_timesteps: 3600000
+  total_timesteps: 3000000
   scenario_family: mixed
   vec_env: native
   n_envs: null
@@ -11,9 +11,10 @@ args:
   eval_freq: 100000
   eval_episodes: 200
   runs_dir: /tmp/exp
-  hyperparams: /tmp/frozenI/train/hyperparams.yml
+  hyperparams: /tmp/fzF/train/hyperparams.yml
   progress_bar: false
   device: cpu
+  demos: null
   overrides: []
 hyperparams:
   n_envs: 16
@@ -22,7 +23,7 @@ hyperparams:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: lin_3.0e-4
+  learning_rate: lin_1.0e-4
   clip_range: 0.2
   ent_coef: 0.0
   vf_coef: 0.5
@@ -34,8 +35,16 @@ hyperparams:
   - 128
   log_std_init: -0.5
   training_families:
-    mixed: 12
-    slalom: 4
+    mixed: 3
+    slalom: 1
+  pretrain:
+    episodes: 1000
+    seed: 777000
+    epochs: 40
+    batch_size: 256
+    learning_rate: 0.001
+    balance: 1.0
+    log_std: -1.0
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.45
