@@ -508,7 +508,7 @@ impl Env {
             .iter()
             .filter(|ob| ob.center[1] + ob.half_extents()[1] + r >= tail_y)
             .take(OBSTACLE_SLOTS);
-        let j0 = bessel_j(gait.w)[0];
+        let j0 = sim.trace().last().bessel_j0();
         let trace_x = |y: f64| {
             let guess = eta + (y - head[1]) / j0;
             sim.trace().position(sim.trace().eta_at_y(y, guess))[0]
@@ -553,14 +553,8 @@ impl Env {
     /// paper eq. 12 Case 2, deferred to the first feasible point as a switch would be). The gait
     /// in force previews its own trace: the rule keeps theta_d and its slope.
     fn preview_segments(&self) -> [Option<Segment>; PREVIEW_GAITS] {
-        let lerp = |r: [f64; 2], a: f64| r[0] + 0.5 * (a + 1.0) * (r[1] - r[0]);
-        let grid = |i: usize| Gait {
-            w: lerp(self.cfg.w_range, if i < 2 { -0.5 } else { 0.5 }),
-            quarter_length: lerp(self.cfg.l_range, if i % 2 == 0 { -0.5 } else { 0.5 }),
-        };
         let sim = &self.sim;
-        std::array::from_fn(|i| {
-            let gait = if i + 1 < PREVIEW_GAITS { grid(i) } else { self.cfg.nominal };
+        preview_gaits(&self.cfg).map(|gait| {
             let eta_sw = sim.gait().next_feasible_point(sim.eta(), gait.w);
             sim.trace().segment_if_switched(eta_sw, gait).ok()
         })
@@ -572,6 +566,15 @@ impl Env {
         let eta = self.sim.gait().next_feasible_point(self.sim.eta(), self.cfg.nominal.w);
         self.sim.trace().axis_if_switched(eta, self.cfg.nominal).unwrap_or_else(|_| self.axis_offset())
     }
+}
+
+/// The gaits previewed for every obstacle: the 2 x 2 grid at a = -+0.5 of the action ranges,
+/// then the nominal gait.
+fn preview_gaits(cfg: &EnvConfig) -> [Gait; PREVIEW_GAITS] {
+    std::array::from_fn(|i| match i {
+        0..=3 => cfg.decode_action([if i < 2 { -0.5 } else { 0.5 }, if i % 2 == 0 { -0.5 } else { 0.5 }, -1.0]).0,
+        _ => cfg.nominal,
+    })
 }
 
 /// The robot at the start of an episode: head at (x, 0) with x chosen so the trace axis lies on
