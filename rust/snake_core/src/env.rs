@@ -518,7 +518,7 @@ impl Env {
             let base = BASE_LEN + slot * SLOT_LEN;
             let [hw, hd] = ob.half_extents();
             let edges = [ob.center[1] - hd, ob.center[1], ob.center[1] + hd];
-            let trace_dx = |y: f64| trace_x(y) - ob.center[0];
+            let trace_dx = edges.map(|y| trace_x(y) - ob.center[0]);
             o[base] = 1.0;
             o[base + 1] = ob.center[0] - head[0];
             o[base + 2] = ob.center[1] - head[1];
@@ -526,9 +526,7 @@ impl Env {
             o[base + 4] = hw;
             o[base + 5] = hd;
             o[base + 6] = matches!(ob.shape, Shape::Circle { .. }) as u8 as f64;
-            o[base + 7] = trace_dx(ob.center[1] - hd);
-            o[base + 8] = trace_dx(ob.center[1]);
-            o[base + 9] = trace_dx(ob.center[1] + hd);
+            o[base + 7..base + 10].copy_from_slice(&trace_dx);
             for (g, preview) in previews.iter().enumerate() {
                 for (e, &y) in edges.iter().enumerate() {
                     // Before the switch point the trace is today's; a failed preview reads 0.
@@ -537,7 +535,7 @@ impl Env {
                             let guess = seg.eta_start + (y - seg.start_xy[1]) / seg.bessel_j0();
                             seg.position(seg.eta_at_y(y, guess))[0] - ob.center[0]
                         }
-                        Some(_) => trace_dx(y),
+                        Some(_) => trace_dx[e],
                         None => f64::NAN,
                     };
                 }

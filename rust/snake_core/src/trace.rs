@@ -131,6 +131,11 @@ pub struct Segment {
     pub axis_x: f64,
     /// J_m(w) of the gait, for the closed-form curve.
     bessel: [f64; BESSEL_TERMS],
+    /// Series coefficients 2 J_m(w) / (m k) of `position` (m >= 1).
+    coef: [f64; BESSEL_TERMS],
+    /// The series' terms at the start, c_m cos(m phase0) (odd m) or c_m sin(m phase0) (even m):
+    /// `position` subtracts them, in the same order, without recomputing them.
+    start_terms: [f64; BESSEL_TERMS],
 }
 
 impl Segment {
@@ -144,33 +149,35 @@ impl Segment {
                 mean_dx += 2.0 * bessel[m] * cos_m / (m as f64 * gait.k);
             }
         });
-        Self { eta_start, gait, start_xy, axis_x: start_xy[0] + mean_dx, bessel }
+        let mut coef = [0.0; BESSEL_TERMS];
+        for (m, c) in coef.iter_mut().enumerate().skip(1) {
+            *c = 2.0 * bessel[m] / (m as f64 * gait.k);
+        }
+        let mut start_terms = [0.0; BESSEL_TERMS];
+        for_multiples(phase0, |m, sin_m, cos_m| start_terms[m] = coef[m] * if m % 2 == 1 { cos_m } else { sin_m });
+        Self { eta_start, gait, start_xy, axis_x: start_xy[0] + mean_dx, bessel, coef, start_terms }
     }
 
     /// World position of the trace at `eta` (extrapolating the segment's own gait), paper eq. 3
     /// integrated in closed form.
     pub fn position(&self, eta: f64) -> [f64; 2] {
-        let k = self.gait.k;
-        let b = &self.bessel;
-        let (phase0, phase) = (k * self.eta_start + self.gait.psi, k * eta + self.gait.psi);
+        let phase = self.gait.k * eta + self.gait.psi;
         let mut dx = 0.0;
-        let mut dy = b[0] * (eta - self.eta_start);
+        let mut dy = self.bessel[0] * (eta - self.eta_start);
         for_multiples(phase, |m, sin_m, cos_m| {
-            let c = 2.0 * b[m] / (m as f64 * k);
             if m % 2 == 1 {
-                dx -= c * cos_m;
+                dx -= self.coef[m] * cos_m;
             } else {
-                dy += c * sin_m;
+                dy += self.coef[m] * sin_m;
             }
         });
-        for_multiples(phase0, |m, sin_m, cos_m| {
-            let c = 2.0 * b[m] / (m as f64 * k);
+        for m in 1..BESSEL_TERMS {
             if m % 2 == 1 {
-                dx += c * cos_m;
+                dx += self.start_terms[m];
             } else {
-                dy -= c * sin_m;
+                dy -= self.start_terms[m];
             }
-        });
+        }
         [self.start_xy[0] + dx, self.start_xy[1] + dy]
     }
 }
