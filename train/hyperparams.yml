@@ -28,7 +28,8 @@ SnakeAvoid-v0:
   #   axis 0.2, 1.2M steps: 87% / 1.31 m;  axis 0.5, 0.9M: 72% / 0.60 m;
   #   axis 0.2 + near-miss 5, 0.6M: 89% / 1.37 m;  axis 0.35 + near-miss 5, 2.4M: 86% / 0.96 m;
   #   axis 0.45 + near-miss 5, 3.6M: 90% / 0.98 m;
-  #   the same + training_families {mixed: 3, slalom: 1} (this block, the shipped policy): 89% / 0.85 m.
+  #   the same + training_families {mixed: 3, slalom: 1}: 89% / 0.85 m (all PPO alone, without
+  #   the clone below; the shipped policy, cloned then fine-tuned for 3M steps: 92% / 0.71 m).
   # The near-miss penalty speeds up learning; the axis weight trades success for detour. A peak-
   # detour penalty (reward_axis_peak_weight 4, axis 0.35) slowed learning badly (69% vs 84% of
   # the periodic evaluation at 1.2M steps) and was stopped.
@@ -38,7 +39,9 @@ SnakeAvoid-v0:
   # Behaviour cloning of planner demonstrations before PPO (train/bc.py; `pretrain=null` turns
   # it off). Source: our runs of 2026-12-13 (validation set as above): the clone alone, from 400
   # episodes, 74% / 0.46 m with the switch decision class-balanced (balance 1), 57% with
-  # balance 0.5 and 46% without (it learns never to switch: switches are 5% of the steps).
+  # balance 0.5 and 46% without (it learns never to switch: switches are 5% of the steps); from
+  # 1,000 episodes 76% (two obstacle slots in the observation); with three slots the clone passes
+  # 80% of the periodic evaluation (200 episodes) before any PPO step.
   pretrain:
     episodes: 1000
     seed: 777000  # scenario seeds seed .. seed + n_envs - 1 (disjoint from every evaluation seed)
