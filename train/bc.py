@@ -68,22 +68,22 @@ def clone(model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0)
     optimizer = torch.optim.Adam(policy.parameters(), lr=config.learning_rate)
     generator = torch.Generator().manual_seed(seed)
     n = len(demos)
+
+    def losses(o: Any, t: Any, w: Any, r: Any) -> tuple[Any, Any, Any]:
+        """(weighted action MSE, value MSE, the action means)."""
+        mean = policy.get_distribution(o).distribution.mean
+        return (w * (mean - t) ** 2).sum() / w.sum(), ((policy.predict_values(o).squeeze(-1) - r) ** 2).mean(), mean
+
     for _ in range(config.epochs):
         for idx in torch.randperm(n, generator=generator).split(config.batch_size):
-            o, t, w, r = (x[idx] for x in tensors)
-            mean = policy.get_distribution(o).distribution.mean
-            action_loss = (w * (mean - t) ** 2).sum() / w.sum()
-            value_loss = ((policy.predict_values(o).squeeze(-1) - r) ** 2).mean()
+            action_loss, value_loss, _ = losses(*(x[idx] for x in tensors))
             optimizer.zero_grad()
             (action_loss + 0.5 * value_loss).backward()
             optimizer.step()
     with torch.no_grad():
         policy.log_std.fill_(config.log_std)
-        o, t, w, r = tensors
-        mean = policy.get_distribution(o).distribution.mean
-        sign_agreement = float(((mean[:, 2] > 0) == (t[:, 2] > 0)).float().mean())
-        final = {"action_mse": float((w * (mean - t) ** 2).sum() / w.sum()),
-                 "value_mse": float(((policy.predict_values(o).squeeze(-1) - r) ** 2).mean()),
-                 "switch_decision_agreement": sign_agreement}
+        action_loss, value_loss, mean = losses(*tensors)
+        agreement = ((mean[:, 2] > 0) == (tensors[1][:, 2] > 0)).float().mean()
     policy.set_training_mode(False)
-    return final
+    return {"action_mse": float(action_loss), "value_mse": float(value_loss),
+            "switch_decision_agreement": float(agreement)}
