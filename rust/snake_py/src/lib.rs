@@ -576,10 +576,10 @@ impl BatchEnv {
         let envs = self.batch.envs();
         let switches: Vec<u64> = envs.iter().map(|e| e.stats().switches).collect();
         info.set_item("switches", switches.into_pyarray(py))?;
-        for k in 0..episode_totals(&envs[0]).len() {
-            let name = episode_totals(&envs[0])[k].0;
-            let col: Vec<f64> = envs.iter().map(|e| episode_totals(e)[k].1).collect();
-            info.set_item(name, col.into_pyarray(py))?;
+        let totals: Vec<_> = envs.iter().map(episode_totals).collect();
+        for k in 0..totals[0].len() {
+            let col: Vec<f64> = totals.iter().map(|t| t[k].1).collect();
+            info.set_item(totals[0][k].0, col.into_pyarray(py))?;
         }
         let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
         let terminated: Vec<bool> = infos.iter().map(|i| i.terminated).collect();
