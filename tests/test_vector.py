@@ -117,15 +117,22 @@ def test_unobserved_batch_steps_give_the_same_results() -> None:
     from snake_avoid.scenarios import draw_set
 
     specs = [s.core() for s in draw_set("mixed", 4, 3)]
-    observed, blind = (_core.BatchEnv(dict(CORE_DEFAULTS), specs, 2) for _ in range(2))
+    observed, blind, partly = (_core.BatchEnv(dict(CORE_DEFAULTS), specs, 2) for _ in range(3))
+    rows = [True, False, False, True]
     for a in random_actions(3, 12, (4, 3)):
         actions = a.astype(np.float64)
         obs, r1, t1, i1 = observed.step(actions, [None] * 4, [True] * 4)
         none, r2, t2, i2 = blind.step(actions, [None] * 4, [True] * 4, observe=False)
+        some, r3, t3, i3 = partly.step(actions, [None] * 4, [True] * 4, observe=rows)
         assert obs.shape == (4, OBS_DIM) and none is None
-        np.testing.assert_array_equal(r1, r2)
-        np.testing.assert_array_equal(t1, t2)
-        assert i1.keys() == i2.keys() and all(np.array_equal(i1[k], i2[k]) for k in i1)
+        np.testing.assert_array_equal(some[rows], obs[rows])
+        assert not some[~np.array(rows)].any()  # rows not asked for read 0
+        for r, t, i in ((r2, t2, i2), (r3, t3, i3)):
+            np.testing.assert_array_equal(r1, r)
+            np.testing.assert_array_equal(t1, t)
+            assert i1.keys() == i.keys() and all(np.array_equal(i1[k], i[k]) for k in i1)
+    with pytest.raises(_core.InvalidParameterError, match="len\\(observe\\)"):
+        partly.step(np.zeros((4, 3)), [None] * 4, [True] * 4, observe=[True])
 
 
 def test_vector_reset_with_seed_list_and_pinned_scenario(make_vec: Callable[..., Any], pass_scenario: dict) -> None:

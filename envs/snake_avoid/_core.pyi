@@ -117,7 +117,8 @@ class BatchEnv:
     @property
     def num_envs(self) -> int: ...
     def step(
-        self, actions: npt.NDArray[np.float64], resets: list[_ResetSpec | None], active: list[bool], observe: bool = True
+        self, actions: npt.NDArray[np.float64], resets: list[_ResetSpec | None], active: list[bool],
+        observe: bool | list[bool] = True,
     ) -> tuple[
         npt.NDArray[np.float32] | None, npt.NDArray[np.float64], npt.NDArray[np.bool_], dict[str, npt.NDArray[Any]]
     ]: ...

@@ -143,7 +143,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
             info["final_obs"] = obs.copy()
             info["final_info"] = {k: v.copy() for k, v in info.items() if k != "final_obs"}
             resets = [self._draw(i).core() if done[i] else None for i in range(self.num_envs)]
-            obs, _, _, _ = self._core.step(self._zeros, resets, [False] * self.num_envs)
+            first, _, _, _ = self._core.step(self._zeros, resets, [False] * self.num_envs, observe=done.tolist())
+            obs[done] = first[done]  # the others' observations are still current
             self._steps[done] = 0
             self._needs_reset[:] = False
         else:

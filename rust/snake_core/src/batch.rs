@@ -64,6 +64,21 @@ impl BatchEnv {
         self.run(commands, obs.chunks_mut(OBS_DIM).map(Some).collect(), infos)
     }
 
+    /// `step` writing the observations only of the environments with `observe[i]`; the other
+    /// rows of `obs` are left as they are.
+    pub fn step_observing(
+        &mut self,
+        commands: &[Command],
+        observe: &[bool],
+        obs: &mut [f32],
+        infos: &mut [StepInfo],
+    ) -> SimResult<()> {
+        assert_eq!(obs.len(), self.envs.len() * OBS_DIM);
+        assert_eq!(observe.len(), self.envs.len());
+        let rows = obs.chunks_mut(OBS_DIM).zip(observe).map(|(row, &o)| o.then_some(row)).collect();
+        self.run(commands, rows, infos)
+    }
+
     /// `step` without the observations, for callers that only need infos and stats (planners).
     pub fn step_unobserved(&mut self, commands: &[Command], infos: &mut [StepInfo]) -> SimResult<()> {
         self.run(commands, self.envs.iter().map(|_| None).collect(), infos)

@@ -11,6 +11,7 @@ use crate::error::{check_range, SimError, SimResult};
 use crate::geometry::{clearance, Clearance, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
+use crate::steady::SteadyGait;
 use crate::trace::{bessel_j, Segment, SwitchRule};
 
 /// Clearances beyond this are reported as this, m.
@@ -294,6 +295,8 @@ pub struct Env {
     cfg: EnvConfig,
     scenario: Scenario,
     sim: Simulator,
+    /// Steady shapes of the nominal gait, from which every episode starts.
+    steady: SteadyGait,
     points: Vec<[f64; 2]>,
     /// J_0(w0) of the nominal gait: forward progress per metre of trace.
     nominal_j0: f64,
@@ -309,8 +312,10 @@ impl Env {
     /// gait phase `phase` at the head.
     pub fn new(cfg: EnvConfig, scenario: Scenario, phase: f64) -> SimResult<Self> {
         cfg.validate()?;
-        let sim = start(&cfg, phase)?;
+        let steady = SteadyGait::new(cfg.robot, cfg.nominal)?;
+        let sim = start(&steady, &cfg, phase)?;
         let mut env = Self {
+            steady,
             points: vec![[0.0; 2]; cfg.robot.n + 1],
             nominal_j0: bessel_j(cfg.nominal.w)[0],
             path_rate: 0.0,
@@ -327,7 +332,7 @@ impl Env {
 
     /// Start a new episode (optionally in a new scenario). On error nothing changes.
     pub fn reset(&mut self, scenario: Option<Scenario>, phase: f64) -> SimResult<()> {
-        self.sim = start(&self.cfg, phase)?;
+        self.sim = start(&self.steady, &self.cfg, phase)?;
         if let Some(s) = scenario {
             self.scenario = s;
         }
@@ -577,8 +582,8 @@ fn preview_gaits(cfg: &EnvConfig) -> [Gait; PREVIEW_GAITS] {
 
 /// The robot at the start of an episode: head at (x, 0) with x chosen so the trace axis lies on
 /// the course line x = 0.
-fn start(cfg: &EnvConfig, phase: f64) -> SimResult<Simulator> {
-    let mut sim = Simulator::new(cfg.robot, cfg.ctrl, cfg.integ, cfg.nominal, phase, [0.0, 0.0])?;
+fn start(steady: &SteadyGait, cfg: &EnvConfig, phase: f64) -> SimResult<Simulator> {
+    let mut sim = Simulator::in_steady_gait(steady, cfg.ctrl, cfg.integ, phase, [0.0, 0.0])?;
     sim.shift_x(-sim.trace().last().axis_x);
     Ok(sim)
 }

@@ -24,9 +24,11 @@ pub mod geometry;
 pub mod params;
 pub mod render;
 pub mod sim;
+pub mod steady;
 pub mod trace;
 
 pub use error::{SimError, SimResult};
 pub use params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 pub use sim::{Diagnostics, Infeasible, PendingSwitch, Simulator};
+pub use steady::SteadyGait;
 pub use trace::{Serpenoid, SwitchRule, Trace};

@@ -1,5 +1,5 @@
-//! The controlled snake: state, fixed-step RK4 with switches as state events, the steady-gait
-//! initial condition and every diagnostic.
+//! The controlled snake: state, fixed-step RK4 with switches as state events, and every
+//! diagnostic. It starts in its steady gait (`steady`).
 //!
 //! The integrated state is (x, y of wheel 1, eta_1, v, omega, three work integrals,
 //! theta_1..theta_n). RK4 at dt = 5 ms is accurate to ~1e-9 here; it was chosen over adaptive
@@ -12,6 +12,7 @@ use crate::dynamics::{accelerations, evaluate_links, kinetic_energy, Links, Scra
 use crate::error::{check_range, SimError, SimResult};
 use crate::fastmath::{self, MulAdd, NearRef, Separate};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
+use crate::steady::SteadyGait;
 use crate::trace::{Serpenoid, SwitchRule, Trace};
 
 /// Indices into the state vector.
@@ -332,13 +333,24 @@ impl Simulator {
         phase: f64,
         head: [f64; 2],
     ) -> SimResult<Self> {
+        Self::in_steady_gait(&SteadyGait::new(robot, gait)?, ctrl, integ, phase, head)
+    }
+
+    /// `new` with the steady shapes of the robot and gait already sampled (cheap restarts).
+    pub fn in_steady_gait(
+        steady: &SteadyGait,
+        ctrl: ControllerParams,
+        integ: IntegrationParams,
+        phase: f64,
+        head: [f64; 2],
+    ) -> SimResult<Self> {
+        let robot = *steady.robot();
         let model = Model::new(robot, ctrl)?;
         integ.validate()?;
-        let gait = Gait::new(gait.w, gait.quarter_length)?;
         check_range("phase", phase, -1e6, 1e6)?;
         check_range("head", head[0], -1e9, 1e9)?;
         check_range("head", head[1], -1e9, 1e9)?;
-        let trace = Trace::new(gait, phase, head);
+        let trace = Trace::new(steady.gait(), phase, head);
         let serp = trace.last().gait;
         let n = robot.n;
         let mut state = vec![0.0; model.state_len()];
@@ -346,7 +358,7 @@ impl Simulator {
         state[Y] = head[1];
         state[V] = ctrl.speed;
         state[OMEGA] = serp.angle_derivs(0.0).1 * ctrl.speed;
-        steady_body_angles(&robot, &serp, &mut state[THETA..THETA + n]);
+        steady.body_angles(phase, &mut state[THETA..THETA + n]);
         let sim = Self {
             model,
             dt: integ.dt,
@@ -601,83 +613,9 @@ impl Simulator {
     }
 }
 
-/// Link angles of the body in its steady gait with the head at eta = 0 of `gait`: the passive
-/// chain is purely kinematic given the head's path, so follow the head along the trace from far
-/// behind (RK4 in arc length) until the start-up transient has died out.
-fn steady_body_angles(robot: &RobotParams, gait: &Serpenoid, theta: &mut [f64]) {
-    // Each link trails the previous one like a trailer: the transient of the straight start dies
-    // out over some tens of link lengths of travel, whatever the cycle length (measured at
-    // n = 10: 1e-7 rad after 20 links, round-off after 30).
-    let lead_in = (4.0 * robot.body_length()).max(80.0 * robot.l);
-    follow_trace(robot, gait, lead_in, theta);
-}
-
-/// Link angles after the head has followed the trace for `lead_in` metres up to eta = 0, from
-/// a straight body.
-fn follow_trace(robot: &RobotParams, gait: &Serpenoid, lead_in: f64, theta: &mut [f64]) {
-    let n = robot.n;
-    let l = robot.l;
-    let ds = 0.1 * l;
-    let steps = (lead_in / ds).ceil() as usize;
-    let ds = lead_in / steps as f64;
-    // d theta_{i+1} / d s with the head at unit speed (DESIGN.md section 2 recursion).
-    let rates = |s: f64, th: &[f64], out: &mut [f64]| {
-        let (_, dth1, _) = gait.angle_derivs(s);
-        let (mut v, mut w) = (1.0, dth1);
-        out[0] = 0.0;
-        for i in 0..n - 1 {
-            let phi = th[i] - th[i + 1];
-            let (sp, cp) = phi.sin_cos();
-            let (v_next, w_next) = (v * cp + l * w * sp, v * sp / l - w * cp);
-            out[i + 1] = w_next;
-            (v, w) = (v_next, w_next);
-        }
-    };
-    let mut s = -lead_in;
-    theta.fill(gait.angle(s));
-    let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
-        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    for _ in 0..steps {
-        let stage = |th: &[f64], k: &[f64], h: f64, sh: f64, out: &mut [f64]| {
-            for i in 0..n {
-                out[i] = th[i] + h * k[i];
-            }
-            out[0] = gait.angle(sh);
-        };
-        rates(s, theta, &mut k1);
-        stage(theta, &k1, 0.5 * ds, s + 0.5 * ds, &mut tmp);
-        rates(s + 0.5 * ds, &tmp, &mut k2);
-        stage(theta, &k2, 0.5 * ds, s + 0.5 * ds, &mut tmp);
-        rates(s + 0.5 * ds, &tmp, &mut k3);
-        stage(theta, &k3, ds, s + ds, &mut tmp);
-        rates(s + ds, &tmp, &mut k4);
-        for i in 1..n {
-            theta[i] += ds / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
-        s += ds;
-        theta[0] = gait.angle(s);
-    }
-    theta[0] = gait.angle(0.0);
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// The lead-in of the steady start is long enough for short and long cycles: following the
-    /// trace twice as far changes no link angle.
-    #[test]
-    fn steady_start_lead_in_suffices_for_any_cycle() {
-        for (n, quarter_length) in [(10, 1.0), (10, 2.5), (10, 40.0), (10, 1000.0), (3, 1.0), (40, 2.5)] {
-            let robot = RobotParams { n, ..RobotParams::default() };
-            let gait = Trace::new(Gait { w: 0.6, quarter_length }, 0.7, [0.0, 0.0]).last().gait;
-            let (mut steady, mut longer) = (vec![0.0; robot.n], vec![0.0; robot.n]);
-            steady_body_angles(&robot, &gait, &mut steady);
-            follow_trace(&robot, &gait, 8.0 * robot.body_length(), &mut longer);
-            let worst = steady.iter().zip(&longer).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
-            assert!(worst < 1e-9, "n = {n}, L = {quarter_length}: {worst:e}");
-        }
-    }
 
     /// The AVX2/FMA build of the RK4 step and the portable one agree to round-off, and the
     /// step taken is the one the dispatch picks.

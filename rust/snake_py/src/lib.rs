@@ -506,6 +506,13 @@ struct BatchEnv {
 
 type ResetSpec = (Option<f64>, Vec<ObstacleTuple>, f64);
 
+/// `observe` of `BatchEnv.step`: every row or none (a bool), or the rows flagged (N bools).
+#[derive(FromPyObject)]
+enum Observe {
+    All(bool),
+    Rows(Vec<bool>),
+}
+
 impl BatchEnv {
     fn env(&self, i: usize) -> PyResult<&CoreEnv> {
         self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))
@@ -529,16 +536,17 @@ impl BatchEnv {
 
     /// Step every environment: `actions` (N x 3); `resets[i]`, if not None, restarts env i in
     /// that scenario instead; `active[i]` false leaves env i untouched (observed only). Returns (obs (N x D) float32, rewards (N,), terminated (N,), info)
-    /// with info a dict of arrays; with `observe` false obs is None (planners need no observation).
+    /// with info a dict of arrays; with `observe` false obs is None (planners need no observation),
+    /// with `observe` a list of N bools only those rows are written (the others read 0).
     #[allow(clippy::type_complexity)]
-    #[pyo3(signature = (actions, resets, active, observe=true))]
+    #[pyo3(signature = (actions, resets, active, observe=Observe::All(true)), text_signature = "(self, actions, resets, active, observe=True)")]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
         resets: Vec<Option<ResetSpec>>,
         active: Vec<bool>,
-        observe: bool,
+        observe: Observe,
     ) -> PyResult<(Option<Bound<'py, PyArray2<f32>>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
         let n = self.batch.len();
         let a = actions.as_array();
@@ -556,11 +564,21 @@ impl BatchEnv {
                 None => Command::Observe,
             });
         }
-        let mut obs = vec![0.0f32; if observe { n * OBS_DIM } else { 0 }];
+        if let Observe::Rows(rows) = &observe {
+            if rows.len() != n {
+                return Err(invalid("len(observe)", rows.len().to_string(), &n.to_string()));
+            }
+        }
+        let observed = !matches!(observe, Observe::All(false));
+        let mut obs = vec![0.0f32; if observed { n * OBS_DIM } else { 0 }];
         let mut infos = vec![StepInfo::default(); n];
         let batch = &mut self.batch;
-        py.detach(|| if observe { batch.step(&commands, &mut obs, &mut infos) } else { batch.step_unobserved(&commands, &mut infos) })
-            .map_err(to_py)?;
+        py.detach(|| match &observe {
+            Observe::All(true) => batch.step(&commands, &mut obs, &mut infos),
+            Observe::All(false) => batch.step_unobserved(&commands, &mut infos),
+            Observe::Rows(rows) => batch.step_observing(&commands, rows, &mut obs, &mut infos),
+        })
+        .map_err(to_py)?;
         let info = PyDict::new(py);
         for k in 0..info_fields(&StepInfo::default()).len() {
             let name = info_fields(&infos[0])[k].0;
@@ -583,7 +601,7 @@ impl BatchEnv {
         }
         let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
         let terminated: Vec<bool> = infos.iter().map(|i| i.terminated).collect();
-        let obs = observe.then(|| Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py));
+        let obs = observed.then(|| Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py));
         Ok((obs, rewards.into_pyarray(py), terminated.into_pyarray(py), info))
     }
 
