@@ -1,5 +1,5 @@
 //! Criterion benchmarks of the hot paths: one RK4 step of the controlled robot, the same with the
-//! per-step clearance check, one env step (a decision of 50 RK4 steps), a batch step and the
+//! per-step clearance check, one env step (a decision of 20 RK4 steps), a batch step and the
 //! observation.
 //!
 //! `cargo bench -p snake_core --bench step` runs the whole suite in about two minutes (short
@@ -149,7 +149,7 @@ fn env_scenario() -> Scenario {
     side_obstacles(200.0)
 }
 
-/// (c) One `Env::step` (50 RK4 steps by default with the clearance check after each) that never switches.
+/// (c) One `Env::step` (20 RK4 steps by default with the clearance check after each) that never switches.
 /// A finished episode is reset outside the timing.
 fn env_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");

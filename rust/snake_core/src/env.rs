@@ -144,7 +144,7 @@ pub struct EnvConfig {
     pub integ: IntegrationParams,
     /// The gait the robot starts in and returns to. Default w = pi/4, L = 2.5 m (paper Fig. 6b).
     pub nominal: Gait,
-    /// RK4 steps per env step. Default 50 (0.5 s at the env's dt = 10 ms).
+    /// RK4 steps per env step. Default 20 (0.5 s at the env's dt = 25 ms).
     pub decision_steps: u32,
     /// Range of the post-switch amplitude w, rad. Default [0.35, 1.1].
     pub w_range: [f64; 2],
@@ -160,11 +160,12 @@ impl Default for EnvConfig {
         Self {
             robot: RobotParams::default(),
             ctrl: ControllerParams { speed: 1.0, torque_limit: Some(10.0), ..ControllerParams::default() },
-            // Twice the simulator's default step: RK4 trajectories at 10 ms and 5 ms agree to
-            // ~1e-10 m (the gait is smooth); contact is checked every 1 cm of travel.
-            integ: IntegrationParams { dt: 1e-2 },
+            // The gait is smooth: through switches, RK4 bodies at 25 ms and 1 ms agree to 1e-8 m.
+            // Contact is checked every 2.5 cm of travel, which can miss only a graze shallower
+            // than h^2 / (8 R) ~ 1 mm past a capsule end (R = half_width).
+            integ: IntegrationParams { dt: 2.5e-2 },
             nominal: Gait::default(),
-            decision_steps: 50,
+            decision_steps: 20,
             w_range: [0.35, 1.1],
             l_range: [1.0, 4.0],
             weights: RewardWeights::default(),
