@@ -74,7 +74,7 @@ def test_make_with_module_prefix_in_fresh_process() -> None:
         "obs, r, term, trunc, info = env.step(env.action_space.sample())\n"
         "print(env.spec.id, env.spec.max_episode_steps, obs.shape)\n"
     )
-    assert run_python(code) == "SnakeAvoid-v0 200 (86,)"
+    assert run_python(code) == "SnakeAvoid-v0 200 (41,)"
 
 
 def test_registration_is_idempotent() -> None:
@@ -90,18 +90,10 @@ def test_registration_is_idempotent() -> None:
 
 
 def test_spaces(env: gym.Env) -> None:
-    assert env.observation_space.shape == (snake_avoid.OBS_DIM,) == (86,)
+    assert env.observation_space.shape == (snake_avoid.OBS_DIM,) == (41,)
     assert env.observation_space.dtype == np.float32
     assert env.action_space.shape == (3,) and env.action_space.dtype == np.float32
     assert np.all(env.action_space.low == -1.0) and np.all(env.action_space.high == 1.0)
-
-
-def slot_entries(obs: np.ndarray, slot: int, prefix: str) -> np.ndarray:
-    """The (near, mid, far) entries `obstacle<slot>_<prefix>_dx_*` of an observation."""
-    from snake_avoid.env import OBSERVATION_FIELDS
-
-    names = [f[0] for f in OBSERVATION_FIELDS]
-    return obs[[names.index(f"obstacle{slot}_{prefix}_dx_{edge}") for edge in ("near", "mid", "far")]]
 
 
 def test_a_slalom_shows_all_three_obstacles_nearest_first(make_env: Callable[..., gym.Env]) -> None:
@@ -119,34 +111,6 @@ def test_a_slalom_shows_all_three_obstacles_nearest_first(make_env: Callable[...
         obs, _, terminated, truncated, _ = env.step(NOMINAL)
         assert not (terminated or truncated)
     assert obs[names.index("obstacle3_present")] == 1
-
-
-PREVIEW_GAITS = {"preview1": (0.5375, 1.75), "preview2": (0.5375, 3.25), "preview3": (0.9125, 1.75),
-                 "preview4": (0.9125, 3.25), "nominal": (math.pi / 4, 2.5)}
-
-
-@pytest.mark.parametrize("preview", sorted(PREVIEW_GAITS))
-def test_trace_previews_foretell_the_trace_after_switching(make_env: Callable[..., gym.Env], preview: str) -> None:
-    # A preview is the trace_dx the agent will see once it switches to that gait now.
-    env = make_env(scenario_family="slalom")
-    checked = 0
-    for seed in range(3):
-        env.reset(seed=seed)
-        for t in range(12):
-            obs, *_ = env.step(env.unwrapped.encode_action(0.6 + 0.03 * t, 1.5 + 0.2 * t, 0.5) if t % 4 == 1 else NOMINAL)
-            if not obs[11] or obs[10]:  # no obstacle ahead, or a switch pending (a request can keep it)
-                continue
-            foretold = slot_entries(obs, 1, preview)
-            obs, _, terminated, *_ = env.step(env.unwrapped.encode_action(*PREVIEW_GAITS[preview], 1e-9))
-            if terminated:
-                break
-            if obs[10]:  # deferred beyond this step: not switched yet
-                continue
-            np.testing.assert_allclose(slot_entries(obs, 1, "trace"), foretold, atol=1e-5)
-            checked += 1
-    assert checked >= 10
-    far_ahead, _ = env.reset(seed=0)  # the gaits' traces part ways before the first obstacle
-    assert np.all(np.abs(slot_entries(far_ahead, 1, "preview1") - slot_entries(far_ahead, 1, "preview4")) > 0.05)
 
 
 @pytest.mark.parametrize("family", FAMILIES)

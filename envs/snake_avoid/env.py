@@ -82,12 +82,9 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     gait.
 
     ## Observation Space
-    `Box(float32)` of 86 entries (`snake_avoid.env.OBSERVATION_FIELDS` lists name, low, high,
+    `Box(float32)` of 41 entries (`snake_avoid.env.OBSERVATION_FIELDS` lists name, low, high,
     unit). Slots describe the first three obstacles whose far edge the tail has not passed, nearest
-    first (all zeros if absent). "Trace" is the designed trace continued in the current gait; a
-    "preview" is the trace if the agent switched now (continuity-preserving, deferred as a switch
-    would be) to one of five gaits: (w, L) at action (-+0.5, -+0.5), i.e. w in {0.54, 0.91} rad
-    x L in {1.75, 3.25} m by default, then the nominal gait.
+    first (all zeros if absent). "Trace" is the designed trace continued in the current gait.
 
     | Index | Meaning | Min | Max | Unit |
     |-------|---------|-----|-----|------|
@@ -100,13 +97,12 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     | 7 | body clearance (gap to the nearest obstacle or wall) | -1 | 5 | m |
     | 8, 9 | body gap to the left / right wall (5 without walls) | -1 | 5 | m |
     | 10 | a switch is pending | 0 | 1 | 1 |
-    | 11 + 25 s | obstacle s present | 0 | 1 | 1 |
-    | 12 + 25 s, 13 + 25 s | obstacle centre minus head position (x, y) | -20 | 20 | m |
-    | 14 + 25 s | obstacle centre y minus tail y | -20 | 20 | m |
-    | 15 + 25 s, 16 + 25 s | half width, half depth (radius for a circle) | 0 | 5 | m |
-    | 17 + 25 s | is a circle | 0 | 1 | 1 |
-    | 18..20 + 25 s | trace x minus obstacle x at the obstacle's near edge, middle, far edge | -10 | 10 | m |
-    | 21..35 + 25 s | the same for the previews of gaits 1..4 and the nominal gait | -10 | 10 | m |
+    | 11 + 10 s | obstacle s present | 0 | 1 | 1 |
+    | 12 + 10 s, 13 + 10 s | obstacle centre minus head position (x, y) | -20 | 20 | m |
+    | 14 + 10 s | obstacle centre y minus tail y | -20 | 20 | m |
+    | 15 + 10 s, 16 + 10 s | half width, half depth (radius for a circle) | 0 | 5 | m |
+    | 17 + 10 s | is a circle | 0 | 1 | 1 |
+    | 18..20 + 10 s | trace x minus obstacle x at the obstacle's near edge, middle, far edge | -10 | 10 | m |
 
     ## Rewards
     The reward is the sum of the terms in `info` (`reward_*`), with weights as arguments:

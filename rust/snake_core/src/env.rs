@@ -12,7 +12,7 @@ use crate::geometry::{clearance, Clearance, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
 use crate::steady::SteadyGait;
-use crate::trace::{bessel_j, Segment, SwitchRule};
+use crate::trace::{bessel_j, SwitchRule};
 
 /// Clearances beyond this are reported as this, m.
 pub const CLEARANCE_HORIZON: f64 = 5.0;
@@ -24,11 +24,8 @@ pub const LATERAL: f64 = 10.0;
 /// along the course, so in a slalom (obstacles 4.5-6.5 m apart) the tail is still beside the
 /// first obstacle when the head needs to see the third.
 pub const OBSTACLE_SLOTS: usize = 3;
-/// Gaits whose traces every obstacle slot previews: the 2 x 2 grid at a = -+0.5 of the action
-/// ranges of (w, L), then the nominal gait.
-pub const PREVIEW_GAITS: usize = 5;
 /// Entries per obstacle slot.
-pub const SLOT_LEN: usize = 10 + 3 * PREVIEW_GAITS;
+pub const SLOT_LEN: usize = 10;
 /// Entries before the obstacle slots.
 pub const BASE_LEN: usize = 11;
 /// Length of the observation vector.
@@ -64,21 +61,6 @@ const SLOT_FIELDS: [Field; SLOT_LEN] = [
     ("trace_dx_near", -LATERAL, LATERAL, "m"),
     ("trace_dx_mid", -LATERAL, LATERAL, "m"),
     ("trace_dx_far", -LATERAL, LATERAL, "m"),
-    ("preview1_dx_near", -LATERAL, LATERAL, "m"),
-    ("preview1_dx_mid", -LATERAL, LATERAL, "m"),
-    ("preview1_dx_far", -LATERAL, LATERAL, "m"),
-    ("preview2_dx_near", -LATERAL, LATERAL, "m"),
-    ("preview2_dx_mid", -LATERAL, LATERAL, "m"),
-    ("preview2_dx_far", -LATERAL, LATERAL, "m"),
-    ("preview3_dx_near", -LATERAL, LATERAL, "m"),
-    ("preview3_dx_mid", -LATERAL, LATERAL, "m"),
-    ("preview3_dx_far", -LATERAL, LATERAL, "m"),
-    ("preview4_dx_near", -LATERAL, LATERAL, "m"),
-    ("preview4_dx_mid", -LATERAL, LATERAL, "m"),
-    ("preview4_dx_far", -LATERAL, LATERAL, "m"),
-    ("nominal_dx_near", -LATERAL, LATERAL, "m"),
-    ("nominal_dx_mid", -LATERAL, LATERAL, "m"),
-    ("nominal_dx_far", -LATERAL, LATERAL, "m"),
 ];
 
 fn field(i: usize) -> &'static Field {
@@ -519,7 +501,6 @@ impl Env {
             let guess = eta + (y - head[1]) / j0;
             sim.trace().position(sim.trace().eta_at_y(y, guess))[0]
         };
-        let previews = self.preview_segments();
         for (slot, ob) in upcoming.enumerate() {
             let base = BASE_LEN + slot * SLOT_LEN;
             let [hw, hd] = ob.half_extents();
@@ -533,35 +514,11 @@ impl Env {
             o[base + 5] = hd;
             o[base + 6] = matches!(ob.shape, Shape::Circle { .. }) as u8 as f64;
             o[base + 7..base + 10].copy_from_slice(&trace_dx);
-            for (g, preview) in previews.iter().enumerate() {
-                for (e, &y) in edges.iter().enumerate() {
-                    // Before the switch point the trace is today's; a failed preview reads 0.
-                    o[base + 10 + 3 * g + e] = match preview {
-                        Some(seg) if y > seg.start_xy[1] => {
-                            let guess = seg.eta_start + (y - seg.start_xy[1]) / seg.bessel_j0();
-                            seg.position(seg.eta_at_y(y, guess))[0] - ob.center[0]
-                        }
-                        Some(_) => trace_dx[e],
-                        None => f64::NAN,
-                    };
-                }
-            }
         }
         for (i, (value, out)) in o.iter().zip(out.iter_mut()).enumerate() {
             let (_, lo, hi, _) = *field(i);
             *out = if value.is_finite() { value.clamp(lo, hi) as f32 } else { 0.0 };
         }
-    }
-
-    /// The segments that switching now to each preview gait would start (continuity-preserving,
-    /// paper eq. 12 Case 2, deferred to the first feasible point as a switch would be). The gait
-    /// in force previews its own trace: the rule keeps theta_d and its slope.
-    fn preview_segments(&self) -> [Option<Segment>; PREVIEW_GAITS] {
-        let sim = &self.sim;
-        preview_gaits(&self.cfg).map(|gait| {
-            let eta_sw = sim.gait().next_feasible_point(sim.eta(), gait.w);
-            sim.trace().segment_if_switched(eta_sw, gait).ok()
-        })
     }
 
     /// Where the axis would lie if the nominal gait were resumed now (continuity-preserving,
@@ -570,15 +527,6 @@ impl Env {
         let eta = self.sim.gait().next_feasible_point(self.sim.eta(), self.cfg.nominal.w);
         self.sim.trace().axis_if_switched(eta, self.cfg.nominal).unwrap_or_else(|_| self.axis_offset())
     }
-}
-
-/// The gaits previewed for every obstacle: the 2 x 2 grid at a = -+0.5 of the action ranges,
-/// then the nominal gait.
-fn preview_gaits(cfg: &EnvConfig) -> [Gait; PREVIEW_GAITS] {
-    std::array::from_fn(|i| match i {
-        0..=3 => cfg.decode_action([if i < 2 { -0.5 } else { 0.5 }, if i % 2 == 0 { -0.5 } else { 0.5 }, -1.0]).0,
-        _ => cfg.nominal,
-    })
 }
 
 /// The robot at the start of an episode: head at (x, 0) with x chosen so the trace axis lies on
