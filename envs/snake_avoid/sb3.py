@@ -47,10 +47,13 @@ class NativeVecEnv(VecEnv):
         self._episode_returns += rewards
         self._episode_lengths += 1
         dones = terminated | truncated
+        # Columns as Python lists once, not one numpy scalar per entry and env.
+        current = {k: info[k].tolist() for k in INFO_KEYS}
+        final = {k: info["final_info"][k].tolist() for k in INFO_KEYS} if "final_info" in info else current
         infos: list[dict[str, Any]] = []
         for i in range(self.num_envs):
-            source = info["final_info"] if dones[i] else info
-            d = {k: source[k][i].item() for k in INFO_KEYS}
+            source = final if dones[i] else current
+            d = {k: source[k][i] for k in INFO_KEYS}
             if dones[i]:
                 d["terminal_observation"] = info["final_obs"][i]
                 d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
