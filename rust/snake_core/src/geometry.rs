@@ -222,7 +222,10 @@ pub fn clearance(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizon: f64)
     for o in &scenario.obstacles {
         let h = o.half_extents();
         let (o_lo, o_hi) = ([o.center[0] - h[0], o.center[1] - h[1]], [o.center[0] + h[0], o.center[1] + h[1]]);
-        if box_gap(lo, hi, o_lo, o_hi) - r >= out.min {
+        // Skipped only if the obstacle can neither touch the body nor lower the minimum (a wall
+        // contact may already hold a negative minimum).
+        let body_bound = box_gap(lo, hi, o_lo, o_hi) - r;
+        if body_bound > 0.0 && body_bound >= out.min {
             continue;
         }
         let slack = BOX_GAP_SLACK * (1.0 + body_size + o.center[0].abs().max(o.center[1].abs()) + h[0].max(h[1]));

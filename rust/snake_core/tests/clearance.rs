@@ -24,7 +24,8 @@ fn clearance_pruned_by_body_box(points: &[[f64; 2]], r: f64, scenario: &Scenario
         let h = o.half_extents();
         let gx = ((o.center[0] - h[0]) - hi[0]).max(lo[0] - (o.center[0] + h[0])).max(0.0);
         let gy = ((o.center[1] - h[1]) - hi[1]).max(lo[1] - (o.center[1] + h[1])).max(0.0);
-        if (gx * gx + gy * gy).sqrt() - r >= out.min {
+        let bound = (gx * gx + gy * gy).sqrt() - r;
+        if bound > 0.0 && bound >= out.min {
             continue;
         }
         for pair in points.windows(2) {
@@ -136,13 +137,10 @@ proptest! {
         let before = clearance_pruned_by_body_box(&points, r, &scenario, horizon);
         prop_assert_eq!(fast.min.to_bits(), before.min.to_bits());
         prop_assert_eq!(fast, before);
-        // Only the obstacle flag beside a wall contact may differ from the exhaustive search: an
-        // obstacle whose box is farther than a wall the body crosses is not looked at.
+        // The flags too, beside a wall contact as well (an obstacle touching the body while a
+        // wall already holds a deeper contact is still looked at).
         let all = clearance_exhaustive(&points, r, &scenario, horizon);
         prop_assert_eq!(fast.min.to_bits(), all.min.to_bits());
-        prop_assert_eq!(fast.wall_contact, all.wall_contact);
-        if !fast.wall_contact {
-            prop_assert_eq!(fast.obstacle_contact, all.obstacle_contact);
-        }
+        prop_assert_eq!(fast, all);
     }
 }
