@@ -11,7 +11,7 @@ args:
   eval_freq: 100000
   eval_episodes: 200
   runs_dir: /tmp/exp
-  hyperparams: /tmp/fzF/train/hyperparams.yml
+  hyperparams: /tmp/fzS/train/hyperparams.yml
   progress_bar: false
   device: cpu
   demos: null
