@@ -4,7 +4,8 @@
 use crate::env::{Env, StepInfo, OBS_DIM};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
 
 /// What to do with one environment in a batch step.
 #[derive(Debug, Clone)]
@@ -33,8 +34,9 @@ impl BatchEnv {
                 allowed: "[1, 256]".into(),
             });
         }
+        // The calling thread is one of the `threads`.
         let pool = (threads > 1)
-            .then(|| rayon::ThreadPoolBuilder::new().num_threads(threads).build())
+            .then(|| rayon::ThreadPoolBuilder::new().num_threads(threads - 1).build())
             .transpose()
             .map_err(|_| SimError::InvalidParam {
                 name: "num_threads",
@@ -115,12 +117,27 @@ impl BatchEnv {
             result
         };
         let jobs = self.envs.iter_mut().zip(commands).zip(obs).zip(infos.iter_mut());
-        match &self.pool {
-            None => jobs.map(work).collect::<SimResult<Vec<()>>>()?,
-            Some(pool) => pool.install(|| {
-                jobs.collect::<Vec<_>>().into_par_iter().map(work).collect::<SimResult<Vec<()>>>()
-            })?,
+        let Some(pool) = &self.pool else {
+            return jobs.map(work).collect();
         };
-        Ok(())
+        // The calling thread works beside the pool's threads, taking the next environment from
+        // a shared counter: one wake-up per step instead of two, and no thread idles while
+        // environments remain.
+        let jobs: Vec<_> = jobs.map(|job| Mutex::new(Some(job))).collect();
+        let results: Vec<Mutex<SimResult<()>>> = jobs.iter().map(|_| Mutex::new(Ok(()))).collect();
+        let next = AtomicUsize::new(0);
+        let take_jobs = || loop {
+            let i = next.fetch_add(1, Ordering::Relaxed);
+            let Some(slot) = jobs.get(i) else { break };
+            let job = slot.lock().expect("job slot").take().expect("each job is taken once");
+            *results[i].lock().expect("result slot") = work(job);
+        };
+        pool.in_place_scope(|scope| {
+            for _ in 0..pool.current_num_threads() {
+                scope.spawn(|_| take_jobs());
+            }
+            take_jobs();
+        });
+        results.into_iter().map(|r| r.into_inner().expect("result slot")).collect()
     }
 }
