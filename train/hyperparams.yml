@@ -29,19 +29,23 @@ SnakeAvoid-v0:
   #   axis 0.2 + near-miss 5, 0.6M: 89% / 1.37 m;  axis 0.35 + near-miss 5, 2.4M: 86% / 0.96 m;
   #   axis 0.45 + near-miss 5, 3.6M: 90% / 0.98 m;
   #   the same + training_families {mixed: 3, slalom: 1}: 89% / 0.85 m (all PPO alone, without
-  #   the clone below; the shipped policy, cloned then fine-tuned for 3M steps: 92% / 0.71 m).
+  #   the clone below; cloned then fine-tuned for 3M steps: 92% / 0.71 m with the trace previews
+  #   in the observation, 93% / 0.71 m with them zeroed; the shipped policy, without them and at
+  #   25 ms steps: 91% / 0.66 m).
   # The near-miss penalty speeds up learning; the axis weight trades success for detour. A peak-
   # detour penalty (reward_axis_peak_weight 4, axis 0.35) slowed learning badly (69% vs 84% of
   # the periodic evaluation at 1.2M steps) and was stopped.
   # Scenario families of the training envs, as weights (the periodic evaluation draws
   # --scenario-family): slaloms, where most failures were, take half the training episodes.
+  # {mixed: 3, slalom: 3} (two thirds slaloms) scored 89% / 0.69 m against 93% / 0.71 m.
   training_families: {mixed: 3, slalom: 1}
   # Behaviour cloning of planner demonstrations before PPO (train/bc.py; `pretrain=null` turns
   # it off). Source: our runs of 2026-12-13 (validation set as above): the clone alone, from 400
   # episodes, 74% / 0.46 m with the switch decision class-balanced (balance 1), 57% with
   # balance 0.5 and 46% without (it learns never to switch: switches are 5% of the steps); from
   # 1,000 episodes 76% (two obstacle slots in the observation); with three slots the clone passes
-  # 80% of the periodic evaluation (200 episodes) before any PPO step.
+  # 80% of the periodic evaluation (200 episodes) before any PPO step, 75% with the previews
+  # dropped from the observation (which PPO then overtakes: see above).
   pretrain:
     episodes: 1000
     seed: 777000  # scenario seeds seed .. seed + n_envs - 1 (disjoint from every evaluation seed)
