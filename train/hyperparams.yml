@@ -32,6 +32,8 @@ SnakeAvoid-v0:
   #   the clone below; cloned then fine-tuned for 3M steps: 92% / 0.71 m with the trace previews
   #   in the observation, 93% / 0.71 m with them zeroed; the shipped policy, without them and at
   #   25 ms steps: 91% / 0.66 m).
+  # Cloned + 3M PPO steps, 41-entry observation: axis 0.45: 91% / 0.66 m; axis 0.3 (shipped):
+  # 95% / 0.81 m.
   # The near-miss penalty speeds up learning; the axis weight trades success for detour. A peak-
   # detour penalty (reward_axis_peak_weight 4, axis 0.35) slowed learning badly (69% vs 84% of
   # the periodic evaluation at 1.2M steps) and was stopped.
@@ -56,4 +58,4 @@ SnakeAvoid-v0:
     log_std: -1.0
   env_kwargs:
     reward_clearance_weight: 5.0
-    reward_axis_weight: 0.45
+    reward_axis_weight: 0.3

@@ -1,7 +1,7 @@
 """Demonstrations: episodes of a policy (usually the planner) recorded as arrays, for behaviour
 cloning or offline RL.
 
-    demos = collect(Planner(), draw_set("mixed", 500, seed=7), env_kwargs={"reward_axis_weight": 0.45})
+    demos = collect(Planner(), draw_set("mixed", 500, seed=7), env_kwargs={"reward_axis_weight": 0.3})
     demos.save("demos.npz"); Demonstrations.load("demos.npz")
 
 Every step is a row: the observation the policy saw, the action it took, the reward of the env

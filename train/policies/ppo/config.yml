@@ -1,6 +1,6 @@
 args:
   env_id: SnakeAvoid-v0
-  exp_name: ship
+  exp_name: axis030
   seed: 1
   total_timesteps: 3000000
   scenario_family: mixed
@@ -11,11 +11,12 @@ args:
   eval_freq: 100000
   eval_episodes: 200
   runs_dir: /tmp/exp
-  hyperparams: /tmp/fzS/train/hyperparams.yml
+  hyperparams: /tmp/fzT/train/hyperparams.yml
   progress_bar: false
   device: cpu
   demos: null
-  overrides: []
+  overrides:
+  - env_kwargs.reward_axis_weight=0.3
 hyperparams:
   n_envs: 16
   n_steps: 128
@@ -47,5 +48,6 @@ hyperparams:
     log_std: -1.0
   env_kwargs:
     reward_clearance_weight: 5.0
-    reward_axis_weight: 0.45
-command: python -m train.ppo --exp-name ship --no-progress-bar --runs-dir /tmp/exp
+    reward_axis_weight: 0.3
+command: python -m train.ppo --exp-name axis030 --no-progress-bar --runs-dir /tmp/exp
+  --overrides env_kwargs.reward_axis_weight=0.3
