@@ -4,8 +4,9 @@
 use crate::env::{Env, StepInfo, OBS_DIM};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 /// What to do with one environment in a batch step.
 #[derive(Debug, Clone)]
@@ -22,7 +23,13 @@ pub enum Command {
 pub struct BatchEnv {
     envs: Vec<Env>,
     pool: Option<rayon::ThreadPool>,
+    /// Raised when a step begins: tells the pool's threads to stop idling awake (see `run`).
+    step_begun: Arc<AtomicBool>,
 }
+
+/// How long the pool's threads stay awake after a step, waiting for the next one: a sleeping
+/// thread takes ~100 us to wake on a small VM, which at N = 16 was a quarter of a step.
+const STAY_AWAKE: Duration = Duration::from_micros(300);
 
 impl BatchEnv {
     /// `threads` = 1 steps sequentially on the caller's thread.
@@ -43,7 +50,7 @@ impl BatchEnv {
                 value: threads.to_string(),
                 allowed: "a number of threads the OS can start".into(),
             })?;
-        Ok(Self { envs, pool })
+        Ok(Self { envs, pool, step_begun: Arc::new(AtomicBool::new(false)) })
     }
 
     pub fn len(&self) -> usize {
@@ -132,12 +139,24 @@ impl BatchEnv {
             let job = slot.lock().expect("job slot").take().expect("each job is taken once");
             *results[i].lock().expect("result slot") = work(job);
         };
+        self.step_begun.store(true, Ordering::Release);
         pool.in_place_scope(|scope| {
             for _ in 0..pool.current_num_threads() {
                 scope.spawn(|_| take_jobs());
             }
             take_jobs();
         });
+        // Keep the pool's threads awake until the next step begins or STAY_AWAKE has passed.
+        self.step_begun.store(false, Ordering::Release);
+        for _ in 0..pool.current_num_threads() {
+            let step_begun = Arc::clone(&self.step_begun);
+            pool.spawn(move || {
+                let start = Instant::now();
+                while !step_begun.load(Ordering::Acquire) && start.elapsed() < STAY_AWAKE {
+                    std::hint::spin_loop();
+                }
+            });
+        }
         results.into_iter().map(|r| r.into_inner().expect("result slot")).collect()
     }
 }
