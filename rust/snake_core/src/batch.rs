@@ -19,6 +19,10 @@ pub enum Command {
     Observe,
 }
 
+/// One environment's share of a batch step: the env, its command, its observation row (if
+/// observed) and its step info.
+type Job<'a> = (((&'a mut Env, &'a Command), Option<&'a mut [f32]>), &'a mut StepInfo);
+
 /// A batch of environments and the pool that steps them.
 pub struct BatchEnv {
     envs: Vec<Env>,
@@ -106,7 +110,7 @@ impl BatchEnv {
                 }
             }
         }
-        let work = |(((env, command), obs), info): (((&mut Env, &Command), Option<&mut [f32]>), &mut StepInfo)| {
+        let work = |(((env, command), obs), info): Job| {
             let result = match command {
                 Command::Step(a) => env.step(*a).map(|i| *info = i),
                 Command::Reset(scenario, phase) => {
@@ -123,9 +127,9 @@ impl BatchEnv {
             }
             result
         };
-        let jobs = self.envs.iter_mut().zip(commands).zip(obs).zip(infos.iter_mut());
+        let mut jobs = self.envs.iter_mut().zip(commands).zip(obs).zip(infos.iter_mut());
         let Some(pool) = &self.pool else {
-            return jobs.map(work).collect();
+            return jobs.try_for_each(work);
         };
         // The calling thread works beside the pool's threads, taking the next environment from
         // a shared counter: one wake-up per step instead of two, and no thread idles while
@@ -157,6 +161,6 @@ impl BatchEnv {
                 }
             });
         }
-        results.into_iter().map(|r| r.into_inner().expect("result slot")).collect()
+        results.into_iter().try_for_each(|r| r.into_inner().expect("result slot"))
     }
 }

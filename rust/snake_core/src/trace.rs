@@ -187,25 +187,6 @@ impl Segment {
     pub fn bessel_j0(&self) -> f64 {
         self.bessel[0]
     }
-
-    /// eta at which this segment's curve, extrapolated in its own gait, reaches height `y`.
-    pub fn eta_at_y(&self, y: f64, eta_guess: f64) -> f64 {
-        solve_eta_at_y(y, eta_guess, |eta| self.position(eta)[1], |eta| self.gait.angle(eta))
-    }
-}
-
-/// eta with y(eta) = `y` for a curve of heading theta(eta) (monotonic in y for |theta| < pi/2):
-/// Newton steps on y(eta) - y = 0 with y' = cos theta (paper eq. 3), from `eta_guess`.
-fn solve_eta_at_y(y: f64, eta_guess: f64, height: impl Fn(f64) -> f64, angle: impl Fn(f64) -> f64) -> f64 {
-    let mut eta = eta_guess;
-    for _ in 0..8 {
-        let err = height(eta) - y;
-        eta -= err / angle(eta).cos();
-        if err.abs() < 1e-10 {
-            break;
-        }
-    }
-    eta
 }
 
 /// Call f(m, sin(m u), cos(m u)) for m = 1..BESSEL_TERMS (Chebyshev recurrence from one sincos).
@@ -316,10 +297,18 @@ impl Trace {
         (0..=count).map(|i| self.position(eta_from + i as f64 * h)).collect()
     }
 
-    /// eta at which the trace reaches height `y` (the curve is monotonic in y for w < pi/2),
-    /// searched from `eta_guess`.
+    /// eta at which the trace reaches height `y` (the curve is monotonic in y for w < pi/2):
+    /// Newton steps on y(eta) - y = 0 with y' = cos theta_d (paper eq. 3), from `eta_guess`.
     pub fn eta_at_y(&self, y: f64, eta_guess: f64) -> f64 {
-        solve_eta_at_y(y, eta_guess, |eta| self.position(eta)[1], |eta| self.angle_derivs(eta).0)
+        let mut eta = eta_guess;
+        for _ in 0..8 {
+            let err = self.position(eta)[1] - y;
+            eta -= err / self.angle_derivs(eta).0.cos();
+            if err.abs() < 1e-10 {
+                break;
+            }
+        }
+        eta
     }
 
     /// Distance from `point` to the curve between `eta_from` and `eta_to`: the nearest chord of a
