@@ -155,8 +155,8 @@ def test_core_defaults_come_from_the_rust_config() -> None:
     from snake_avoid.env import CORE_DEFAULTS
 
     scenario = Scenario.from_dict(PASS_SCENARIO).core()
-    assert CORE_DEFAULTS["n"] == 10 and CORE_DEFAULTS["decision_steps"] == 20
-    assert CORE_DEFAULTS["dt"] == 0.025 and CORE_DEFAULTS["nominal_w"] == math.pi / 4
+    assert CORE_DEFAULTS["n"] == 10 and CORE_DEFAULTS["decision_steps"] == 10
+    assert CORE_DEFAULTS["dt"] == 0.05 and CORE_DEFAULTS["nominal_w"] == math.pi / 4
     assert CORE_DEFAULTS["torque_limit"] == 10.0 and CORE_DEFAULTS["terminate_on_contact"] is True
     assert CORE_DEFAULTS["reward_clearance_weight"] == 0.0 and CORE_DEFAULTS["clearance_margin"] == 0.3
     assert len(CORE_DEFAULTS) == 31
@@ -165,17 +165,21 @@ def test_core_defaults_come_from_the_rust_config() -> None:
 
 
 def test_default_rk4_step_is_converged(make_env: Callable[..., gym.Env], pass_scenario: dict) -> None:
-    """The env's 25 ms RK4 step against 2.5 ms, through switches: the same body to well under 1 um."""
+    """Through switches, the body at the env's 50 ms RK4 step agrees with 2.5 ms steps to a few
+    um (three orders below the contact sampling's ~1 mm), and halving the step divides the error by
+    about 16: RK4's fourth order (measured 2.2e-5, 1.2e-6, 7.2e-8 m at 100, 50, 25 ms)."""
     actions = [np.array([0.3, -0.5, 0.4], np.float32), NOMINAL, NOMINAL,
                np.array([-0.6, 0.8, 0.9], np.float32), NOMINAL, np.array([0.0, 0.0, 0.2], np.float32)]
-    bodies = []
-    for dt in (2.5e-2, 2.5e-3):
+    bodies = {}
+    for dt in (1e-1, 5e-2, 2.5e-2, 2.5e-3):
         env = make_env(dt=dt, decision_steps=round(0.5 / dt))
         env.reset(options={"scenario": pass_scenario})
         for a in actions + [NOMINAL] * 6:
             env.step(a)
-        bodies.append(env.unwrapped.core.body_points.copy())
-    assert np.abs(bodies[0] - bodies[1]).max() < 1e-6
+        bodies[dt] = env.unwrapped.core.body_points.copy()
+    error = {dt: np.abs(bodies[dt] - bodies[2.5e-3]).max() for dt in (1e-1, 5e-2, 2.5e-2)}
+    assert error[5e-2] < 5e-6, error
+    assert error[1e-1] > 10 * error[5e-2] > 100 * error[2.5e-2], error
 
 
 #: A slalom the nominal gait passes 0.16 m from its obstacles.
@@ -186,10 +190,11 @@ CLOSE_SLALOM = {"family": "slalom", "phase": 3.3887, "obstacles": [
 
 
 def test_contact_sampling_of_the_default_step(make_env: Callable[..., gym.Env]) -> None:
-    """Contact is checked at every RK4 step: at 25 ms (2.5 cm of travel) the smallest clearance
-    of a close pass is that of 2.5 ms steps to 1 mm (a sampled minimum errs by ~h^2 / 8R)."""
+    """Contact is checked halfway through and at the end of every RK4 step: at 50 ms (every 2.5 cm
+    of travel) the smallest clearance of a close pass is that of 2.5 ms steps to 1 mm (a sampled
+    minimum errs by ~h^2 / 8R, and only upwards beyond the bodies' ~1e-7 m disagreement)."""
     clearances = []
-    for dt in (2.5e-2, 2.5e-3):
+    for dt in (5e-2, 2.5e-3):
         env = make_env(dt=dt, decision_steps=round(0.5 / dt))
         env.reset(options={"scenario": CLOSE_SLALOM})
         terminated = truncated = False
@@ -197,7 +202,7 @@ def test_contact_sampling_of_the_default_step(make_env: Callable[..., gym.Env]) 
             _, _, terminated, truncated, info = env.step(NOMINAL)
         assert info["is_success"] and not info["contact"]
         clearances.append(info["episode_min_clearance"])
-    assert 0.0 < clearances[1] <= clearances[0] < clearances[1] + 1e-3, clearances
+    assert 0.0 < clearances[1] - 1e-6 <= clearances[0] < clearances[1] + 1e-3, clearances
 
 
 # ----------------------------------------------------------------------------- determinism
@@ -446,7 +451,7 @@ def test_constructor_arguments_take_effect(make_env: Callable[..., gym.Env]) -> 
     env = make_env(n=6, decision_steps=8, scenario_family="slalom")
     env.reset(seed=0)
     assert env.unwrapped.core.body_points.shape == (7, 2)
-    assert env.unwrapped.dt == pytest.approx(0.2)  # 8 RK4 steps of 25 ms
+    assert env.unwrapped.dt == pytest.approx(0.4)  # 8 RK4 steps of 50 ms
     assert len(env.unwrapped.scenario.obstacles) == 3
 
 

@@ -56,6 +56,12 @@ SnakeAvoid-v0:
     learning_rate: 1.0e-3
     balance: 1.0
     log_std: -1.0
+  # Extra path (trace length beyond the nominal gait's for the same progress) at 20 per metre
+  # instead of the env's 2: at 2 the policy raised the amplitude above nominal in 9 of 100
+  # held-out episodes (0.038 m per episode on average; the hand-tuned rule, which only flattens,
+  # scores 0). At 20, validation as above (25 ms steps): 92% / 0.70 m and no extra path at all
+  # (final model; 95% / 0.81 m / 0.035 m at 2).
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
+    reward_path_weight: 20.0

@@ -108,7 +108,8 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     The reward is the sum of the terms in `info` (`reward_*`), with weights as arguments:
     - `reward_progress` = `reward_progress_weight` x the head's progress along +y (m);
     - `reward_contact` = -`reward_contact_weight` in a step with any contact of a link (a capsule
-      of radius `half_width`) with an obstacle or a wall, checked at every RK4 step;
+      of radius `half_width`) with an obstacle or a wall, checked halfway through and at the end
+      of every RK4 step;
     - `reward_axis` = -`reward_axis_weight` x |axis offset| (m) x trace length travelled (m);
     - `reward_path` = -`reward_path_weight` x extra path (m): trace length beyond what the
       nominal gait needs for the same progress, max(0, 1 - J0(w)/J0(w0)) per metre; never negative,

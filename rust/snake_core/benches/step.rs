@@ -16,7 +16,8 @@
 //! SNAKE_BENCH_STEPS=11000 valgrind --tool=callgrind target/release/deps/step-* --bench
 //! ```
 //!
-//! give the instructions per step as the difference of the two totals divided by 10000.
+//! give the instructions per step as the difference of the two totals divided by 10000. With
+//! `SNAKE_BENCH_ENV=1` the steps are env steps (no switch), each followed by its observation.
 
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -246,8 +247,20 @@ fn thread_cpu_ns() -> Option<u64> {
 fn count_steps(steps: u64) {
     let n = std::env::var("SNAKE_BENCH_N").ok().and_then(|s| s.parse().ok()).unwrap_or(10);
     let contact = std::env::var("SNAKE_BENCH_CONTACT").is_ok_and(|s| s == "1");
+    let env_steps = std::env::var("SNAKE_BENCH_ENV").is_ok_and(|s| s == "1");
     let start = thread_cpu_ns();
-    let (state, what) = if contact {
+    let (state, what) = if env_steps {
+        let mut env = Env::new(env_config(), env_scenario(), 0.0).expect("env");
+        let mut obs = vec![0.0f32; OBS_DIM];
+        for _ in 0..steps {
+            if env.is_done() {
+                env.reset(None, 0.0).expect("reset");
+            }
+            env.step(NO_SWITCH).expect("env step");
+            env.observe(&mut obs);
+        }
+        (obs.iter().map(|&o| o as f64).collect(), "env steps, each observed".to_string())
+    } else if contact {
         let mut run = AmongObstacles::new(n);
         let mut min_clearance = f64::INFINITY;
         let mut left = steps;

@@ -1,5 +1,5 @@
 //! The step of SnakeAvoid-v0: one decision of the agent followed by many RK4 steps of the
-//! controlled robot, with contact checked at every integration step.
+//! controlled robot, with contact checked twice per integration step.
 //!
 //! The agent never outputs torques. Each decision picks the post-switch gait (w, L) and whether
 //! and where within the next interval to switch; the switch always keeps theta_d continuous
@@ -126,7 +126,7 @@ pub struct EnvConfig {
     pub integ: IntegrationParams,
     /// The gait the robot starts in and returns to. Default w = pi/4, L = 2.5 m (paper Fig. 6b).
     pub nominal: Gait,
-    /// RK4 steps per env step. Default 20 (0.5 s at the env's dt = 25 ms).
+    /// RK4 steps per env step. Default 10 (0.5 s at the env's dt = 50 ms).
     pub decision_steps: u32,
     /// Range of the post-switch amplitude w, rad. Default [0.35, 1.1].
     pub w_range: [f64; 2],
@@ -142,12 +142,12 @@ impl Default for EnvConfig {
         Self {
             robot: RobotParams::default(),
             ctrl: ControllerParams { speed: 1.0, torque_limit: Some(10.0), ..ControllerParams::default() },
-            // The gait is smooth: through switches, RK4 bodies at 25 ms and 1 ms agree to 1e-8 m.
-            // Contact is checked every 2.5 cm of travel, which can miss only a graze shallower
-            // than h^2 / (8 R) ~ 1 mm past a capsule end (R = half_width).
-            integ: IntegrationParams { dt: 2.5e-2 },
+            // The gait is smooth: through switches, RK4 bodies at 50 ms and 1 ms agree to 2e-7 m.
+            // Contact is checked twice per step, every 2.5 cm of travel, which can miss only a
+            // graze shallower than h^2 / (8 R) ~ 1 mm past a capsule end (R = half_width).
+            integ: IntegrationParams { dt: 5e-2 },
             nominal: Gait::default(),
-            decision_steps: 20,
+            decision_steps: 10,
             w_range: [0.35, 1.1],
             l_range: [1.0, 4.0],
             weights: RewardWeights::default(),
@@ -427,13 +427,21 @@ impl Env {
                 let j0 = bessel_j(self.sim.gait().w)[0];
                 self.path_rate = (1.0 - j0 / self.nominal_j0).max(0.0);
             }
+            // Contact is sampled twice per RK4 step: halfway (dense output) and at its end. An
+            // episode that ends at a contact counts no sample after the first one in contact.
+            self.sim.midstep_body_points_into(&mut self.points);
+            let halfway = self.measure();
             self.sim.body_points_into(&mut self.points);
-            let c = self.measure();
-            info.min_clearance = info.min_clearance.min(c.min);
-            info.obstacle_contact |= c.obstacle_contact;
-            info.wall_contact |= c.wall_contact;
-            self.last_clearance = c;
-            if c.contact() && self.cfg.terminate_on_contact {
+            let end = self.measure();
+            self.last_clearance = end;
+            let stop = self.cfg.terminate_on_contact;
+            let samples = if stop && halfway.contact() { &[halfway][..] } else { &[halfway, end][..] };
+            for c in samples {
+                info.min_clearance = info.min_clearance.min(c.min);
+                info.obstacle_contact |= c.obstacle_contact;
+                info.wall_contact |= c.wall_contact;
+            }
+            if stop && (halfway.contact() || end.contact()) {
                 break;
             }
         }

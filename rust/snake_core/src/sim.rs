@@ -140,6 +140,20 @@ fn axpy<M: MulAdd>(out: &mut [f64], y: &[f64], h: f64, k: &[f64]) {
 }
 
 impl Rk4 {
+    /// The state at t + theta h of the last step from (t, y) with step h, 0 <= theta <= 1, by
+    /// RK4's continuous extension of order 3 (Hairer, Norsett & Wanner, Solving ODEs I, II.6):
+    /// y + h (b1 k1 + b2 (k2 + k3) + b4 k4), exact at theta = 0 and 1.
+    fn dense_into(&self, y: &[f64], h: f64, theta: f64, out: &mut [f64]) {
+        let (t2, t3) = (theta * theta, theta * theta * theta);
+        let b1 = theta - 1.5 * t2 + t3 * (2.0 / 3.0);
+        let b23 = t2 - t3 * (2.0 / 3.0);
+        let b4 = t3 * (2.0 / 3.0) - 0.5 * t2;
+        let [k1, k2, k3, k4] = &self.k;
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = y[i] + h * (b1 * k1[i] + b23 * (k2[i] + k3[i]) + b4 * k4[i]);
+        }
+    }
+
     fn new(len: usize) -> Self {
         let links = len - THETA;
         Self {
@@ -270,6 +284,28 @@ impl Rk4 {
     }
 }
 
+/// The n + 1 link end points of `state`, head tip first (half link length `l`).
+fn body_points_of(state: &[f64], l: f64, out: &mut [[f64; 2]]) {
+    /// Angles per vectorized sine-cosine call (stack buffers: no allocation).
+    const CHUNK: usize = 16;
+    let (x, y) = (state[X], state[Y]);
+    let (mut sin, mut cos) = ([0.0; CHUNK], [0.0; CHUNK]);
+    let mut tip = [0.0; 2];
+    for (c, angles) in state[THETA..].chunks(CHUNK).enumerate() {
+        let (sin, cos) = (&mut sin[..angles.len()], &mut cos[..angles.len()]);
+        fastmath::sin_cos_into(angles, sin, cos);
+        for (j, (&s, &co)) in sin.iter().zip(cos.iter()).enumerate() {
+            let i = c * CHUNK + j;
+            if i == 0 {
+                tip = [x + l * s, y + l * co];
+                out[0] = tip;
+            }
+            tip = [tip[0] - 2.0 * l * s, tip[1] - 2.0 * l * co];
+            out[i + 1] = tip;
+        }
+    }
+}
+
 /// A switch waiting for eta_1 to reach its point.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PendingSwitch {
@@ -316,6 +352,8 @@ pub struct Simulator {
     next: Vec<f64>,
     /// The state before a split step, restored if its second half fails.
     saved: Vec<f64>,
+    /// The state halfway through the last step (the current state before any step).
+    mid: Vec<f64>,
     trace: Trace,
     pending: Option<PendingSwitch>,
     scratch: Scratch,
@@ -365,6 +403,7 @@ impl Simulator {
             t: 0.0,
             next: state.clone(),
             saved: state.clone(),
+            mid: state.clone(),
             state,
             trace,
             pending: None,
@@ -454,6 +493,7 @@ impl Simulator {
     /// Move the robot and its trace by `dx` across the course.
     pub fn shift_x(&mut self, dx: f64) {
         self.state[X] += dx;
+        self.mid[X] += dx;
         self.trace.shift_x(dx);
     }
 
@@ -476,6 +516,7 @@ impl Simulator {
         match self.pending {
             Some(p) if self.next[ETA] >= p.eta => self.step_through_switch(p, dt),
             _ => {
+                self.rk.dense_into(&self.state, dt, 0.5, &mut self.mid);
                 std::mem::swap(&mut self.state, &mut self.next);
                 self.t += dt;
                 Ok(())
@@ -494,6 +535,9 @@ impl Simulator {
             tau = (tau + (p.eta - eta) / v).clamp(0.0, h);
         }
         self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, tau, &mut self.next)?;
+        if 2.0 * tau >= h {
+            self.rk.dense_into(&self.state, tau, 0.5 * h / tau, &mut self.mid);
+        }
         self.saved.copy_from_slice(&self.state);
         let saved_trace_len = self.trace.segments().len();
         std::mem::swap(&mut self.state, &mut self.next);
@@ -505,6 +549,9 @@ impl Simulator {
         });
         match result {
             Ok(()) => {
+                if 2.0 * tau < h {
+                    self.rk.dense_into(&self.state, h - tau, (0.5 * h - tau) / (h - tau), &mut self.mid);
+                }
                 std::mem::swap(&mut self.state, &mut self.next);
                 self.t = t0 + h;
                 self.pending = None;
@@ -535,18 +582,13 @@ impl Simulator {
 
     /// The n + 1 end points of the links, head tip first: link i spans points i and i + 1.
     pub fn body_points_into(&self, out: &mut [[f64; 2]]) {
-        let l = self.model.robot.l;
-        let theta = self.theta();
-        let (s, c) = theta[0].sin_cos();
-        out[0] = [self.state[X] + l * s, self.state[Y] + l * c];
-        let mut d = [s, c];
-        for i in 0..theta.len() {
-            if i > 0 {
-                let (s, c) = theta[i].sin_cos();
-                d = [s, c];
-            }
-            out[i + 1] = [out[i][0] - 2.0 * l * d[0], out[i][1] - 2.0 * l * d[1]];
-        }
+        body_points_of(&self.state, self.model.robot.l, out);
+    }
+
+    /// The body points halfway through the last step (RK4's dense output), for contact checks
+    /// between the steps' ends.
+    pub fn midstep_body_points_into(&self, out: &mut [[f64; 2]]) {
+        body_points_of(&self.mid, self.model.robot.l, out);
     }
 
     pub fn body_points(&self) -> Vec<[f64; 2]> {
@@ -665,5 +707,50 @@ mod tests {
         }
         assert!(worst < 1e-13, "largest relative difference {worst:e}");
         assert_eq!(sim.trace().segments().len(), 2, "the switch fired");
+    }
+
+    /// The midstep body (dense output) of 50 ms steps errs about as much as the steps' ends do,
+    /// against 1.25 ms steps, through a switch that splits a step before its middle and one that
+    /// splits it after.
+    #[test]
+    fn midstep_body_is_as_accurate_as_the_step_ends() {
+        const FINE: usize = 40;
+        let ctrl = ControllerParams { speed: 1.0, torque_limit: Some(10.0), ..ControllerParams::default() };
+        let make = |dt: f64| {
+            let mut sim =
+                Simulator::new(RobotParams::default(), ctrl, IntegrationParams { dt }, Gait::default(), 0.7, [0.0, 0.0])
+                    .unwrap();
+            sim.request_switch(Gait { w: 0.6, quarter_length: 3.0 }, 3.01, SwitchRule::Continuous, Infeasible::Defer)
+                .unwrap();
+            sim
+        };
+        let (mut coarse, mut fine) = (make(0.05), make(0.05 / FINE as f64));
+        let n = RobotParams::default().n;
+        let (mut a, mut b) = (vec![[0.0; 2]; n + 1], vec![[0.0; 2]; n + 1]);
+        let gap = |a: &[[f64; 2]], b: &[[f64; 2]]| a.iter().zip(b).map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1])).fold(0.0, f64::max);
+        let (mut worst_mid, mut worst_end): (f64, f64) = (0.0, 0.0);
+        for k in 0..200 {
+            if k == 100 {
+                // Placed so that this switch falls after the middle of its coarse step; the first
+                // (eta 3.01, 0.2 of the way) falls before it.
+                for sim in [&mut coarse, &mut fine] {
+                    let at = sim.eta() + 0.0371;
+                    sim.request_switch(Gait::default(), at, SwitchRule::Continuous, Infeasible::Defer).unwrap();
+                }
+            }
+            coarse.step().unwrap();
+            fine.run_steps(FINE as u64 / 2).unwrap();
+            coarse.midstep_body_points_into(&mut a);
+            fine.body_points_into(&mut b);
+            worst_mid = worst_mid.max(gap(&a, &b));
+            fine.run_steps(FINE as u64 / 2).unwrap();
+            coarse.body_points_into(&mut a);
+            fine.body_points_into(&mut b);
+            worst_end = worst_end.max(gap(&a, &b));
+        }
+        assert_eq!(coarse.trace().segments().len(), 3, "both switches fired");
+        // Measured: 2.0e-5 m halfway, 9.3e-6 m at the ends, both largest in the steps just after a
+        // switch (its transient); 4e-8 m before the first.
+        assert!(worst_mid < 1e-4 && worst_mid < 3.0 * worst_end, "midstep {worst_mid:e} m, ends {worst_end:e} m");
     }
 }
