@@ -25,8 +25,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
     """`gymnasium.make_vec("SnakeAvoid-v0", num_envs=N)`.
 
     Arguments: those of `SnakeAvoidEnv` (`scenario_family` may also be a list, one family per
-    sub-env), plus `num_envs`, `num_threads` (default: all cores, at
-    most 2 per... the machine's count), `max_episode_steps` (from the registration) and
+    sub-env), plus `num_envs`, `num_threads` (default: the machine's core count, at most
+    `num_envs`), `max_episode_steps` (from the registration) and
     `autoreset_mode`:
 
     - `AutoresetMode.NEXT_STEP` (default, Gymnasium's): the step after an episode ends resets
@@ -83,6 +83,9 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(num_envs, dtype=bool)
         self._steps = np.zeros(num_envs, dtype=np.int64)
         self._zeros = np.zeros((num_envs, 3))
+        # The per-step arguments of the core's step that rarely change, built once.
+        self._no_resets: list[None] = [None] * num_envs
+        self._all_active, self._no_active = [True] * num_envs, [False] * num_envs
 
     @property
     def dt(self) -> float:
@@ -119,34 +122,39 @@ class SnakeAvoidVectorEnv(VectorEnv):
                 resets.append(self.scenarios[i].core())
             else:
                 resets.append(self._draw(i).core())
-        obs, _, _, info = self._core.step(self._zeros, resets, [False] * self.num_envs)
+        obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
         self._steps[mask] = 0
         self._needs_reset[mask] = False
         return obs, {"clearance": info["min_clearance"]}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 3) or not np.all(np.isfinite(a)):
+        if a.shape != (self.num_envs, 3) or not np.isfinite(a).all():
             raise ValueError(f"invalid actions: allowed finite values of shape ({self.num_envs}, 3)")
-        mode = self.metadata["autoreset_mode"]
-        resets = [self._draw(i).core() if self._needs_reset[i] else None for i in range(self.num_envs)]
-        obs, rewards, terminated, info = self._core.step(a, resets, [True] * self.num_envs)
-        was_reset = self._needs_reset.copy()
-        self._steps = np.where(was_reset, 0, self._steps + 1)
-        truncated = np.zeros(self.num_envs, dtype=bool)
+        was_reset = self._needs_reset
+        any_reset = bool(was_reset.any())  # only in NEXT_STEP mode: the step after an episode ended
+        resets = [self._draw(i).core() if r else None for i, r in enumerate(was_reset.tolist())] if any_reset else self._no_resets
+        obs, rewards, terminated, info = self._core.step(a, resets, self._all_active)
+        if any_reset:
+            self._steps[~was_reset] += 1
+            self._steps[was_reset] = 0
+            rewards[was_reset] = 0.0
+            terminated &= ~was_reset
+        else:
+            self._steps += 1
         if self.max_episode_steps is not None:
-            truncated = ~was_reset & ~terminated & (self._steps >= self.max_episode_steps)
-        rewards = np.where(was_reset, 0.0, rewards)
-        terminated = terminated & ~was_reset
+            truncated = ~terminated & (self._steps >= self.max_episode_steps)  # a reset sub-env is at step 0
+        else:
+            truncated = np.zeros(self.num_envs, dtype=bool)
         done = terminated | truncated
-        if mode == AutoresetMode.SAME_STEP and done.any():
+        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and done.any():
             info["final_obs"] = obs.copy()
             info["final_info"] = {k: v.copy() for k, v in info.items() if k != "final_obs"}
-            resets = [self._draw(i).core() if done[i] else None for i in range(self.num_envs)]
-            first, _, _, _ = self._core.step(self._zeros, resets, [False] * self.num_envs, observe=done.tolist())
+            resets = [self._draw(i).core() if d else None for i, d in enumerate(done.tolist())]
+            first, _, _, _ = self._core.step(self._zeros, resets, self._no_active, observe=done.tolist())
             obs[done] = first[done]  # the others' observations are still current
             self._steps[done] = 0
-            self._needs_reset[:] = False
+            self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         else:
             self._needs_reset = done
         return obs, rewards, terminated, truncated, info
