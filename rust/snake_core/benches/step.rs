@@ -91,7 +91,13 @@ impl AmongObstacles {
         // On the course line, as the env starts it: the gait sways to one side of its head.
         let mut start = simulator(n);
         start.shift_x(-start.trace().last().axis_x);
-        Self { sim: start.clone(), start, scenario: side_obstacles(5.0), points: vec![[0.0; 2]; n + 1], since_restart: 0 }
+        Self {
+            sim: start.clone(),
+            start,
+            scenario: side_obstacles(5.0),
+            points: vec![[0.0; 2]; n + 1],
+            since_restart: 0,
+        }
     }
 
     /// Restart if due, then the number of steps (at most `left`) before the next restart.
@@ -223,8 +229,9 @@ fn batch_step(c: &mut Criterion) {
 fn observe(c: &mut Criterion) {
     let mut group = c.benchmark_group("observe");
     group.sample_size(20).warm_up_time(Duration::from_millis(300)).measurement_time(Duration::from_secs(2));
-    let slalom = Scenario::new(None, vec![rect(0.5, 6.0, 0.6, 0.8), circle(-0.6, 11.5, 0.4), rect(0.3, 17.0, 0.8, 0.5)])
-        .expect("valid scenario");
+    let slalom =
+        Scenario::new(None, vec![rect(0.5, 6.0, 0.6, 0.8), circle(-0.6, 11.5, 0.4), rect(0.3, 17.0, 0.8, 0.5)])
+            .expect("valid scenario");
     let env = Env::new(env_config(), slalom, 0.0).expect("env");
     let mut obs = vec![0.0f32; OBS_DIM];
     group.bench_function(BenchmarkId::from_parameter(OBS_DIM), |b| {

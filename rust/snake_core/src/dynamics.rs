@@ -263,10 +263,7 @@ pub fn accelerations(t: &Terms, nu: Vec2, force: Vec2) -> Vec2 {
 #[inline]
 pub fn solve2(a: &Mat2, rhs: Vec2) -> Vec2 {
     let inv_det = 1.0 / (a[0][0] * a[1][1] - a[0][1] * a[1][0]);
-    [
-        (a[1][1] * rhs[0] - a[0][1] * rhs[1]) * inv_det,
-        (a[0][0] * rhs[1] - a[1][0] * rhs[0]) * inv_det,
-    ]
+    [(a[1][1] * rhs[0] - a[0][1] * rhs[1]) * inv_det, (a[0][0] * rhs[1] - a[1][0] * rhs[0]) * inv_det]
 }
 
 /// Kinetic energy 1/2 nu^T M nu.

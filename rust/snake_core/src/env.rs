@@ -114,7 +114,17 @@ pub struct RewardWeights {
 
 impl Default for RewardWeights {
     fn default() -> Self {
-        Self { progress: 1.0, contact: 10.0, axis: 0.2, path: 2.0, energy: 0.0, success: 10.0, clearance: 0.0, clearance_margin: 0.3, axis_peak: 0.0 }
+        Self {
+            progress: 1.0,
+            contact: 10.0,
+            axis: 0.2,
+            path: 2.0,
+            energy: 0.0,
+            success: 10.0,
+            clearance: 0.0,
+            clearance_margin: 0.3,
+            axis_peak: 0.0,
+        }
     }
 }
 
@@ -360,11 +370,7 @@ impl Env {
 
     /// The y the tail must pass for success: the far edge of the last obstacle.
     pub fn finish_line(&self) -> f64 {
-        self.scenario
-            .obstacles
-            .iter()
-            .map(|o| o.center[1] + o.half_extents()[1])
-            .fold(f64::NEG_INFINITY, f64::max)
+        self.scenario.obstacles.iter().map(|o| o.center[1] + o.half_extents()[1]).fold(f64::NEG_INFINITY, f64::max)
             + self.cfg.robot.half_width
     }
 
@@ -460,8 +466,7 @@ impl Env {
         if info.is_success {
             info.reward_success = w.success;
         }
-        info.terminated =
-            info.is_success || info.numerical_failure || (info.contact && self.cfg.terminate_on_contact);
+        info.terminated = info.is_success || info.numerical_failure || (info.contact && self.cfg.terminate_on_contact);
         let s = &mut self.stats;
         s.steps += 1;
         s.progress += progress;
@@ -489,7 +494,8 @@ impl Env {
         o[6] = head[0];
         o[7] = self.last_clearance.min;
         let r = self.cfg.robot.half_width;
-        let (lo, hi) = self.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[0]), hi.max(p[0])));
+        let (lo, hi) =
+            self.points.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[0]), hi.max(p[0])));
         let (left, right) = match self.scenario.corridor_half_width {
             Some(half) => (lo + half - r, half - hi - r),
             None => (CLEARANCE_HORIZON, CLEARANCE_HORIZON),

@@ -8,29 +8,15 @@ use thiserror::Error;
 pub enum SimError {
     /// A parameter or an input is outside its allowed range. Raised before any state changes.
     #[error("invalid {name} = {value}: allowed {allowed}")]
-    InvalidParam {
-        name: &'static str,
-        value: String,
-        allowed: String,
-    },
+    InvalidParam { name: &'static str, value: String, allowed: String },
     /// A continuity-preserving switch asked for an amplitude smaller than the current desired
     /// angle: |theta_sw| > w_b (DESIGN.md section 4), and the request forbids deferring it.
-    #[error(
-        "infeasible continuous switch at eta = {eta_sw}: |theta_sw| = {theta_sw_abs} > w_b = {w_b}"
-    )]
-    InfeasibleSwitch {
-        eta_sw: f64,
-        theta_sw_abs: f64,
-        w_b: f64,
-    },
+    #[error("infeasible continuous switch at eta = {eta_sw}: |theta_sw| = {theta_sw_abs} > w_b = {w_b}")]
+    InfeasibleSwitch { eta_sw: f64, theta_sw_abs: f64, w_b: f64 },
     /// The input matrix B is (nearly) rank deficient: the body is (nearly) straight and the
     /// torques needed to move it diverge (DESIGN.md section 2, "Singularity").
     #[error("near-singular input matrix B at t = {t}: smallest singular value {sigma_min:.3e} < {threshold:.3e}")]
-    SingularInput {
-        t: f64,
-        sigma_min: f64,
-        threshold: f64,
-    },
+    SingularInput { t: f64, sigma_min: f64, threshold: f64 },
     /// The state became non-finite (diverging integration or a bad input that slipped through).
     #[error("non-finite state at t = {t}: {what}")]
     NonFinite { t: f64, what: &'static str },
@@ -51,11 +37,7 @@ pub fn check_range(name: &'static str, value: f64, lo: f64, hi: f64) -> SimResul
     if value.is_finite() && value >= lo && value <= hi {
         Ok(())
     } else {
-        Err(SimError::InvalidParam {
-            name,
-            value: format!("{value}"),
-            allowed: format!("[{lo}, {hi}]"),
-        })
+        Err(SimError::InvalidParam { name, value: format!("{value}"), allowed: format!("[{lo}, {hi}]") })
     }
 }
 
@@ -64,10 +46,6 @@ pub fn check_positive(name: &'static str, value: f64, hi: f64) -> SimResult<()> 
     if value.is_finite() && value > 0.0 && value <= hi {
         Ok(())
     } else {
-        Err(SimError::InvalidParam {
-            name,
-            value: format!("{value}"),
-            allowed: format!("(0, {hi}]"),
-        })
+        Err(SimError::InvalidParam { name, value: format!("{value}"), allowed: format!("(0, {hi}]") })
     }
 }

@@ -255,9 +255,7 @@ pub fn link_contacts(points: &[[f64; 2]], r: f64, scenario: &Scenario) -> Vec<bo
     points
         .windows(2)
         .map(|pair| {
-            let wall = scenario
-                .corridor_half_width
-                .is_some_and(|half| pair.iter().any(|p| p[0].abs() + r >= half));
+            let wall = scenario.corridor_half_width.is_some_and(|half| pair.iter().any(|p| p[0].abs() + r >= half));
             wall || scenario.obstacles.iter().any(|o| o.segment_distance(pair[0], pair[1]) <= r)
         })
         .collect()
@@ -317,9 +315,8 @@ mod tests {
     fn bounding_box_skip_never_changes_the_answer() {
         // Brute force against the pruned search on a zig-zag body among many boxes.
         let pts: Vec<[f64; 2]> = (0..11).map(|i| [0.4 * ((i % 2) as f64 - 0.5), i as f64 * 0.9]).collect();
-        let obstacles: Vec<Obstacle> = (0..30)
-            .map(|i| rect((i as f64 * 0.37).sin() * 2.0, i as f64 * 0.4 - 1.0, 0.3, 0.2))
-            .collect();
+        let obstacles: Vec<Obstacle> =
+            (0..30).map(|i| rect((i as f64 * 0.37).sin() * 2.0, i as f64 * 0.4 - 1.0, 0.3, 0.2)).collect();
         let scen = Scenario::new(Some(3.0), obstacles.clone()).unwrap();
         let fast = clearance(&pts, 0.1, &scen, 1e9);
         let brute = obstacles

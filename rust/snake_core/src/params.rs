@@ -41,11 +41,7 @@ impl RobotParams {
 
     pub fn validate(&self) -> SimResult<()> {
         if !(3..=256).contains(&self.n) {
-            return Err(SimError::InvalidParam {
-                name: "n",
-                value: self.n.to_string(),
-                allowed: "[3, 256]".into(),
-            });
+            return Err(SimError::InvalidParam { name: "n", value: self.n.to_string(), allowed: "[3, 256]".into() });
         }
         check_positive("l", self.l, 100.0)?;
         check_positive("m", self.m, 1e6)?;
@@ -78,15 +74,7 @@ pub struct ControllerParams {
 
 impl Default for ControllerParams {
     fn default() -> Self {
-        Self {
-            alpha: 4.0,
-            beta: 4.0,
-            vartheta: 2.0,
-            xi: 1.0,
-            speed: 0.5,
-            torque_limit: None,
-            min_singular_value: 1e-3,
-        }
+        Self { alpha: 4.0, beta: 4.0, vartheta: 2.0, xi: 1.0, speed: 0.5, torque_limit: None, min_singular_value: 1e-3 }
     }
 }
 

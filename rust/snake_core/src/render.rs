@@ -49,8 +49,7 @@ pub fn render_rgb(env: &Env, width: u32, height: u32, view: f64) -> Vec<u8> {
     let contacts = link_contacts(points, env.config().robot.half_width, scenario);
     let r = env.config().robot.half_width;
     for ob in &scenario.obstacles {
-        let touched = contacts.iter().any(|&c| c)
-            && points.windows(2).any(|p| ob.segment_distance(p[0], p[1]) <= r);
+        let touched = contacts.iter().any(|&c| c) && points.windows(2).any(|p| ob.segment_distance(p[0], p[1]) <= r);
         let fill = if touched { paint(200, 60, 50) } else { paint(120, 110, 100) };
         let (x, y) = to_px(ob.center);
         let path = match ob.shape {

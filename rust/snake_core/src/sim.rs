@@ -634,10 +634,8 @@ impl Simulator {
             if i > 0 {
                 let prev = [s.cos_theta[i - 1], -s.sin_theta[i - 1]];
                 let (wp, wi) = (s.link_rate[i - 1], s.link_rate[i]);
-                pdot = [
-                    pdot[0] - l * wp * prev[0] - l * wi * normal[0],
-                    pdot[1] - l * wp * prev[1] - l * wi * normal[1],
-                ];
+                pdot =
+                    [pdot[0] - l * wp * prev[0] - l * wi * normal[0], pdot[1] - l * wp * prev[1] - l * wi * normal[1]];
             }
             slip = slip.max((pdot[0] * normal[0] + pdot[1] * normal[1]).abs());
         }
@@ -717,9 +715,15 @@ mod tests {
         const FINE: usize = 40;
         let ctrl = ControllerParams { speed: 1.0, torque_limit: Some(10.0), ..ControllerParams::default() };
         let make = |dt: f64| {
-            let mut sim =
-                Simulator::new(RobotParams::default(), ctrl, IntegrationParams { dt }, Gait::default(), 0.7, [0.0, 0.0])
-                    .unwrap();
+            let mut sim = Simulator::new(
+                RobotParams::default(),
+                ctrl,
+                IntegrationParams { dt },
+                Gait::default(),
+                0.7,
+                [0.0, 0.0],
+            )
+            .unwrap();
             sim.request_switch(Gait { w: 0.6, quarter_length: 3.0 }, 3.01, SwitchRule::Continuous, Infeasible::Defer)
                 .unwrap();
             sim
@@ -727,7 +731,9 @@ mod tests {
         let (mut coarse, mut fine) = (make(0.05), make(0.05 / FINE as f64));
         let n = RobotParams::default().n;
         let (mut a, mut b) = (vec![[0.0; 2]; n + 1], vec![[0.0; 2]; n + 1]);
-        let gap = |a: &[[f64; 2]], b: &[[f64; 2]]| a.iter().zip(b).map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1])).fold(0.0, f64::max);
+        let gap = |a: &[[f64; 2]], b: &[[f64; 2]]| {
+            a.iter().zip(b).map(|(p, q)| (p[0] - q[0]).hypot(p[1] - q[1])).fold(0.0, f64::max)
+        };
         let (mut worst_mid, mut worst_end): (f64, f64) = (0.0, 0.0);
         for k in 0..200 {
             if k == 100 {

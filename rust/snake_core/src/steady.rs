@@ -145,7 +145,7 @@ mod tests {
             let robot = RobotParams { n, ..RobotParams::default() };
             let gait = Gait { w: 0.6, quarter_length };
             let steady = SteadyGait::new(robot, gait).unwrap();
-            for psi in [0.0, 0.7, 3.0, -2.2, 6.2831, 1e5] {
+            for psi in [0.0, 0.7, 3.0, -2.2, std::f64::consts::TAU - 1e-4, 1e5] {
                 let (mut sampled, mut direct) = (vec![0.0; n], vec![0.0; n]);
                 steady.body_angles(psi, &mut sampled);
                 let serp = Serpenoid::new(gait, psi);

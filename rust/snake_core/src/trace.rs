@@ -91,11 +91,7 @@ impl Serpenoid {
                 let (theta_sw, slope, _) = self.angle_derivs(eta_sw);
                 // Tolerate round-off at a deferred switch, which fires where |theta_sw| = w_b.
                 if theta_sw.abs() > gait.w * (1.0 + 1e-9) {
-                    return Err(SimError::InfeasibleSwitch {
-                        eta_sw,
-                        theta_sw_abs: theta_sw.abs(),
-                        w_b: gait.w,
-                    });
+                    return Err(SimError::InfeasibleSwitch { eta_sw, theta_sw_abs: theta_sw.abs(), w_b: gait.w });
                 }
                 let a = (theta_sw / gait.w).clamp(-1.0, 1.0).asin();
                 // Paper eq. 12 (corrected): keep theta_d and the sign of its slope.
@@ -246,7 +242,7 @@ impl Trace {
     /// chosen by `rule`. Returns the new segment. The trace is unchanged on error.
     pub fn switch(&mut self, eta_sw: f64, gait: Gait, rule: SwitchRule) -> SimResult<&Segment> {
         let last = *self.last();
-        if !(eta_sw >= last.eta_start) {
+        if eta_sw.is_nan() || eta_sw < last.eta_start {
             return Err(SimError::InvalidParam {
                 name: "eta_sw",
                 value: format!("{eta_sw}"),
@@ -367,8 +363,10 @@ mod tests {
 
     /// int_a^b (sin theta_d, cos theta_d) by composite 8-point Gauss-Legendre quadrature.
     fn quadrature(gait: &Serpenoid, a: f64, b: f64) -> [f64; 2] {
-        const NODES: [f64; 4] = [0.183_434_642_495_649_8, 0.525_532_409_916_329, 0.796_666_477_413_626_7, 0.960_289_856_497_536_2];
-        const WEIGHTS: [f64; 4] = [0.362_683_783_378_362, 0.313_706_645_877_887_3, 0.222_381_034_453_374_47, 0.101_228_536_290_376_26];
+        const NODES: [f64; 4] =
+            [0.183_434_642_495_649_8, 0.525_532_409_916_329, 0.796_666_477_413_626_7, 0.960_289_856_497_536_2];
+        const WEIGHTS: [f64; 4] =
+            [0.362_683_783_378_362, 0.313_706_645_877_887_3, 0.222_381_034_453_374_47, 0.101_228_536_290_376_26];
         let panels = ((b - a).abs() / 0.05).ceil().max(1.0) as usize;
         let h = (b - a) / panels as f64;
         let mut sum = [0.0, 0.0];
@@ -400,7 +398,8 @@ mod tests {
             let seg = trace.last();
             let cycle = seg.gait.cycle_length();
             let samples = 4000;
-            let mean = (0..samples).map(|i| trace.position((i as f64 + 0.5) * cycle / samples as f64)[0]).sum::<f64>() / samples as f64;
+            let mean = (0..samples).map(|i| trace.position((i as f64 + 0.5) * cycle / samples as f64)[0]).sum::<f64>()
+                / samples as f64;
             assert!((mean - seg.axis_x).abs() < 1e-6, "{mean} vs {}", seg.axis_x);
         }
     }

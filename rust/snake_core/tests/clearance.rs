@@ -58,30 +58,30 @@ fn clearance_exhaustive(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizo
 /// A chain of 3..=20 links of length 2l with any heading and relative angles up to 1.5 rad, its
 /// head at `origin` + up to 3 m.
 fn body(origin: f64) -> impl Strategy<Value = Vec<[f64; 2]>> {
-    (3usize..=20, 0.1f64..1.0, -3.0f64..3.0, -3.0f64..3.0, -3.2f64..3.2)
-        .prop_flat_map(move |(n, l, x, y, heading)| {
-            prop::collection::vec(-1.5f64..1.5, n).prop_map(move |turns| {
-                let mut p = [origin + x, origin + y];
-                let mut theta = heading;
-                let mut points = vec![p];
-                for turn in turns {
-                    theta += turn;
-                    p = [p[0] - 2.0 * l * theta.sin(), p[1] - 2.0 * l * theta.cos()];
-                    points.push(p);
-                }
-                points
-            })
+    (3usize..=20, 0.1f64..1.0, -3.0f64..3.0, -3.0f64..3.0, -3.2f64..3.2).prop_flat_map(move |(n, l, x, y, heading)| {
+        prop::collection::vec(-1.5f64..1.5, n).prop_map(move |turns| {
+            let mut p = [origin + x, origin + y];
+            let mut theta = heading;
+            let mut points = vec![p];
+            for turn in turns {
+                theta += turn;
+                p = [p[0] - 2.0 * l * theta.sin(), p[1] - 2.0 * l * theta.cos()];
+                points.push(p);
+            }
+            points
         })
+    })
 }
 
 /// Rectangles and circles of 0.01..2 m around `origin` (within the body's reach, so that many
 /// touch it or nearly do).
 fn obstacles(origin: f64) -> impl Strategy<Value = Vec<Obstacle>> {
-    let one = (-8.0f64..8.0, -8.0f64..8.0, 0.01f64..2.0, 0.01f64..2.0, any::<bool>()).prop_map(move |(x, y, a, b, round)| {
-        let center = [origin + x, origin + y];
-        let shape = if round { Shape::Circle { radius: 0.5 * a } } else { Shape::Rect { width: a, depth: b } };
-        Obstacle { center, shape }
-    });
+    let one =
+        (-8.0f64..8.0, -8.0f64..8.0, 0.01f64..2.0, 0.01f64..2.0, any::<bool>()).prop_map(move |(x, y, a, b, round)| {
+            let center = [origin + x, origin + y];
+            let shape = if round { Shape::Circle { radius: 0.5 * a } } else { Shape::Rect { width: a, depth: b } };
+            Obstacle { center, shape }
+        });
     prop::collection::vec(one, 0..16)
 }
 

@@ -11,10 +11,7 @@ use nalgebra::{DMatrix, DVector};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use snake_core::dynamics::{accelerations, evaluate, generalized_force, Scratch};
-use snake_core::{
-    ControllerParams, Gait, Infeasible, IntegrationParams, RobotParams, SimError, Simulator,
-    SwitchRule,
-};
+use snake_core::{ControllerParams, Gait, Infeasible, IntegrationParams, RobotParams, SimError, Simulator, SwitchRule};
 
 // ------------------------------------------------------------------------------------------
 // Simulation helpers
@@ -25,23 +22,11 @@ fn gait(w: f64, quarter_length: f64) -> Gait {
 }
 
 fn simulator(robot: RobotParams, ctrl: ControllerParams, gait: Gait) -> Simulator {
-    Simulator::new(
-        robot,
-        ctrl,
-        IntegrationParams::default(),
-        gait,
-        0.0,
-        [0.0, 0.0],
-    )
-    .expect("valid parameters")
+    Simulator::new(robot, ctrl, IntegrationParams::default(), gait, 0.0, [0.0, 0.0]).expect("valid parameters")
 }
 
 fn default_sim() -> Simulator {
-    simulator(
-        RobotParams::default(),
-        ControllerParams::default(),
-        Gait::default(),
-    )
+    simulator(RobotParams::default(), ControllerParams::default(), Gait::default())
 }
 
 /// Number of default-size steps in `seconds`.
@@ -52,59 +37,39 @@ fn steps(seconds: f64) -> usize {
 /// Run for `seconds`, requesting the continuous switches `(gait, at_eta)` one after the other
 /// (each once the previous has fired) and calling `each` after every step. Returns how many
 /// switches were deferred.
-fn drive(
-    sim: &mut Simulator,
-    seconds: f64,
-    switches: &[(Gait, f64)],
-    mut each: impl FnMut(&mut Simulator),
-) -> usize {
+fn drive(sim: &mut Simulator, seconds: f64, switches: &[(Gait, f64)], mut each: impl FnMut(&mut Simulator)) -> usize {
     let (mut queue, mut deferred) = (switches.iter(), 0);
     for _ in 0..steps(seconds) {
         if sim.pending_switch().is_none() {
             if let Some(&(g, at_eta)) = queue.next() {
-                let pending = sim
-                    .request_switch(g, at_eta, SwitchRule::Continuous, Infeasible::Defer)
-                    .unwrap();
+                let pending = sim.request_switch(g, at_eta, SwitchRule::Continuous, Infeasible::Defer).unwrap();
                 deferred += usize::from(pending.eta > at_eta);
             }
         }
         sim.step().expect("step");
         each(sim);
     }
-    assert!(
-        queue.next().is_none() && sim.pending_switch().is_none(),
-        "every switch fired"
-    );
+    assert!(queue.next().is_none() && sim.pending_switch().is_none(), "every switch fired");
     deferred
 }
 
 /// Continuous switches of amplitude and cycle length; the third one (|theta_d| = 0.86 > 0.3 at
 /// eta = 17) is deferred.
 fn switch_schedule() -> Vec<(Gait, f64)> {
-    vec![
-        (gait(0.6, 1.8), 4.0),
-        (gait(0.9, 3.0), 9.0),
-        (gait(0.3, 2.2), 17.0),
-        (Gait::default(), 24.0),
-    ]
+    vec![(gait(0.6, 1.8), 4.0), (gait(0.9, 3.0), 9.0), (gait(0.3, 2.2), 17.0), (Gait::default(), 24.0)]
 }
 
 /// Largest |a_i - b_i| relative to the largest |b_i|.
 fn rel_err(a: &[f64], b: &[f64]) -> f64 {
     assert_eq!(a.len(), b.len());
     let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    a.iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
-        / scale.max(f64::MIN_POSITIVE)
+    a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs())) / scale.max(f64::MIN_POSITIVE)
 }
 
 /// Derivative at 0 of `f`, a vector function of a scalar, by the 5-point central stencil.
 fn stencil(h: f64, mut f: impl FnMut(f64) -> Vec<f64>) -> Vec<f64> {
     let (m2, m1, p1, p2) = (f(-2.0 * h), f(-h), f(h), f(2.0 * h));
-    (0..m1.len())
-        .map(|i| (m2[i] - 8.0 * m1[i] + 8.0 * p1[i] - p2[i]) / (12.0 * h))
-        .collect()
+    (0..m1.len()).map(|i| (m2[i] - 8.0 * m1[i] + 8.0 * p1[i] - p2[i]) / (12.0 * h)).collect()
 }
 
 // ------------------------------------------------------------------------------------------
@@ -136,12 +101,7 @@ fn random_sample(rng: &mut ChaCha8Rng) -> Sample {
     }
     let nu = [rng.random_range(-2.0..2.0), rng.random_range(-2.0..2.0)];
     let torque = (0..n - 1).map(|_| rng.random_range(-5.0..5.0)).collect();
-    Sample {
-        robot,
-        theta,
-        nu,
-        torque,
-    }
+    Sample { robot, theta, nu, torque }
 }
 
 /// Rolling direction d_i = (sin theta_i, cos theta_i).
@@ -190,9 +150,7 @@ fn full_velocities(l: f64, theta: &[f64], nu: [f64; 2]) -> DVector<f64> {
     let mut rhs = DVector::zeros(3 * n);
     rhs[3 * n - 2] = nu[0];
     rhs[3 * n - 1] = nu[1];
-    a.lu()
-        .solve(&rhs)
-        .expect("velocity constraints are regular")
+    a.lu().solve(&rhs).expect("velocity constraints are regular")
 }
 
 /// Wheel velocity Pdot_i and link rate thetadot_i out of qdot.
@@ -258,12 +216,10 @@ fn lagrange_motion(s: &Sample) -> (DVector<f64>, DVector<f64>) {
         kkt[(3 * i + 2, 3 * i + 2)] = s.robot.inertia();
     }
     kkt.view_mut((3 * n, 0), (rows, 3 * n)).copy_from(&a);
-    kkt.view_mut((0, 3 * n), (3 * n, rows))
-        .copy_from(&a.transpose());
+    kkt.view_mut((0, 3 * n), (3 * n, rows)).copy_from(&a.transpose());
     let mut rhs = DVector::zeros(3 * n + rows);
     rhs.rows_mut(0, 3 * n).copy_from(&applied_forces(s, &qdot));
-    rhs.rows_mut(3 * n, rows)
-        .copy_from(&-constraint_bias(l, &s.theta, &qdot));
+    rhs.rows_mut(3 * n, rows).copy_from(&-constraint_bias(l, &s.theta, &qdot));
     let sol = kkt.lu().solve(&rhs).expect("KKT system is regular");
     (qdot, sol.rows(0, 3 * n).into_owned())
 }
@@ -285,27 +241,14 @@ fn reduced(s: &Sample) -> Reduced {
     let nudot = accelerations(&terms, s.nu, generalized_force(&scratch));
     let (wheel_speed, link_rate) = (scratch.wheel_speed.clone(), scratch.link_rate.clone());
     // A step small against the fastest rate in the body keeps the stencil at round-off.
-    let rate = link_rate
-        .iter()
-        .chain(&[wheel_speed[0] / s.robot.l])
-        .fold(1.0f64, |m, x| m.max(x.abs()));
+    let rate = link_rate.iter().chain(&[wheel_speed[0] / s.robot.l]).fold(1.0f64, |m, x| m.max(x.abs()));
     let link_accel = stencil(1e-4 / rate, |h| {
-        let theta: Vec<f64> = s
-            .theta
-            .iter()
-            .zip(&link_rate)
-            .map(|(t, w)| t + h * w)
-            .collect();
+        let theta: Vec<f64> = s.theta.iter().zip(&link_rate).map(|(t, w)| t + h * w).collect();
         let nu = [s.nu[0] + h * nudot[0], s.nu[1] + h * nudot[1]];
         evaluate(&s.robot, inertia, &theta, nu, &mut scratch);
         scratch.link_rate.clone()
     });
-    Reduced {
-        nudot: nudot.to_vec(),
-        wheel_speed,
-        link_rate,
-        link_accel,
-    }
+    Reduced { nudot: nudot.to_vec(), wheel_speed, link_rate, link_accel }
 }
 
 /// Kane's reduced equations (paper eq. 2, DESIGN.md section 2) agree with the full-coordinate
@@ -319,9 +262,7 @@ fn reduced_dynamics_match_lagrange_multiplier_formulation() {
         let (qdot, qddot) = lagrange_motion(&s);
         let crate_side = reduced(&s);
         let n = s.robot.n;
-        let speeds: Vec<f64> = (0..n)
-            .map(|i| dot(wheel(&qdot, i).0, forward(s.theta[i])))
-            .collect();
+        let speeds: Vec<f64> = (0..n).map(|i| dot(wheel(&qdot, i).0, forward(s.theta[i]))).collect();
         let rates: Vec<f64> = (0..n).map(|i| wheel(&qdot, i).1).collect();
         let accels: Vec<f64> = (0..n).map(|i| qddot[3 * i + 2]).collect();
         let d1 = forward(s.theta[0]);
@@ -339,10 +280,7 @@ fn reduced_dynamics_match_lagrange_multiplier_formulation() {
         let speed_scale = speeds.iter().fold(1.0f64, |m, v| m.max(v.abs()));
         for i in 0..n {
             let slip = dot(wheel(&qdot, i).0, lateral(s.theta[i]));
-            assert!(
-                slip.abs() < 1e-13 * speed_scale,
-                "wheel {i} slips by {slip:e}"
-            );
+            assert!(slip.abs() < 1e-13 * speed_scale, "wheel {i} slips by {slip:e}");
         }
     }
     eprintln!(
@@ -351,10 +289,7 @@ fn reduced_dynamics_match_lagrange_multiplier_formulation() {
     );
     assert!(worst[0] < 1e-12 && worst[1] < 1e-12, "speeds: {worst:?}");
     assert!(worst[2] < 1e-10, "nudot: {worst:?}");
-    assert!(
-        worst[3] < 1e-10,
-        "link accelerations (stencil-limited): {worst:?}"
-    );
+    assert!(worst[3] < 1e-10, "link accelerations (stencil-limited): {worst:?}");
 }
 
 // ------------------------------------------------------------------------------------------
@@ -386,10 +321,7 @@ fn wheels_do_not_slip_sideways() {
         lateral_ratio / (dt * dt)
     );
     assert!(residual < 1e-12, "slip residual {residual:e}");
-    assert!(
-        lateral_ratio < 0.25 * dt * dt,
-        "lateral step ratio {lateral_ratio:e}"
-    );
+    assert!(lateral_ratio < 0.25 * dt * dt, "lateral step ratio {lateral_ratio:e}");
 }
 
 // ------------------------------------------------------------------------------------------
@@ -404,8 +336,7 @@ fn energy_residual(sim: &mut Simulator, seconds: f64, switches: &[(Gait, f64)]) 
     drive(sim, seconds, switches, |sim| {
         let d = sim.diagnostics().unwrap();
         let [w_in, w_abs, w_diss] = sim.work();
-        worst =
-            worst.max((d.kinetic_energy - ke0 - (w_in - w_diss)).abs() / (ke0 + w_abs + w_diss));
+        worst = worst.max((d.kinetic_energy - ke0 - (w_in - w_diss)).abs() / (ke0 + w_abs + w_diss));
         torque = d.torque.iter().fold(torque, |m, u| m.max(u.abs()));
     });
     (worst, torque)
@@ -417,21 +348,13 @@ fn energy_residual(sim: &mut Simulator, seconds: f64, switches: &[(Gait, f64)]) 
 fn energy_balance_holds_over_long_runs() {
     let (plain, _) = energy_residual(&mut default_sim(), 120.0, &[]);
     let limit = 0.5;
-    let ctrl = ControllerParams {
-        torque_limit: Some(limit),
-        ..ControllerParams::default()
-    };
+    let ctrl = ControllerParams { torque_limit: Some(limit), ..ControllerParams::default() };
     let mut limited = simulator(RobotParams::default(), ctrl, Gait::default());
     let (switched, torque) = energy_residual(&mut limited, 60.0, &switch_schedule());
-    eprintln!(
-        "energy residual: plain {plain:.1e}, switched + limited {switched:.1e} (max |u| {torque})"
-    );
+    eprintln!("energy residual: plain {plain:.1e}, switched + limited {switched:.1e} (max |u| {torque})");
     assert_eq!(torque, limit, "the torque limit was active");
     assert!(plain < 1e-9, "plain run: {plain:e}");
-    assert!(
-        switched < 1e-9,
-        "switched, torque-limited run: {switched:e}"
-    );
+    assert!(switched < 1e-9, "switched, torque-limited run: {switched:e}");
 }
 
 // ------------------------------------------------------------------------------------------
@@ -450,10 +373,7 @@ fn linear_decay(a: f64, b: f64, x0: f64, xd0: f64, t: f64) -> [f64; 2] {
         _ => (1.0, t),
     };
     let e = (s * t).exp();
-    [
-        e * (c * x0 + sc * (0.5 * a * x0 + xd0)),
-        e * (c * xd0 - sc * (b * x0 + 0.5 * a * xd0)),
-    ]
+    [e * (c * x0 + sc * (0.5 * a * x0 + xd0)), e * (c * xd0 - sc * (b * x0 + 0.5 * a * xd0))]
 }
 
 /// The controller's constraint values (t, F1, F1', F2, F2') and largest |u_i| after each step.
@@ -469,11 +389,7 @@ fn record(sim: &mut Simulator, seconds: f64) -> Vec<Record> {
         let d = sim.diagnostics().unwrap();
         let c = d.control;
         let torque = d.torque.iter().fold(0.0f64, |m, u| m.max(u.abs()));
-        out.push(Record {
-            t: sim.time(),
-            f: [c.f1, c.f1_rate, c.f2, c.f2_rate],
-            torque,
-        });
+        out.push(Record { t: sim.time(), f: [c.f1, c.f1_rate, c.f2, c.f2_rate], torque });
         sim.step().unwrap();
     }
     out
@@ -488,30 +404,17 @@ fn error_dynamics_deviation(ctrl: &ControllerParams, records: &[Record]) -> [f64
         let f1 = linear_decay(ctrl.alpha, ctrl.beta, r0.f[0], r0.f[1], t);
         let f2 = linear_decay(ctrl.vartheta, ctrl.xi, r0.f[2], r0.f[3], t);
         [
-            worst[0]
-                .max((r.f[0] - f1[0]).abs())
-                .max((r.f[1] - f1[1]).abs()),
-            worst[1]
-                .max((r.f[2] - f2[0]).abs())
-                .max((r.f[3] - f2[1]).abs()),
+            worst[0].max((r.f[0] - f1[0]).abs()).max((r.f[1] - f1[1]).abs()),
+            worst[1].max((r.f[2] - f2[0]).abs()).max((r.f[3] - f2[1]).abs()),
         ]
     })
 }
 
 /// Gains with critically damped, overdamped and underdamped error dynamics.
 fn gain_sets() -> [ControllerParams; 3] {
-    let with = |alpha, beta, vartheta, xi| ControllerParams {
-        alpha,
-        beta,
-        vartheta,
-        xi,
-        ..ControllerParams::default()
-    };
-    [
-        with(4.0, 4.0, 2.0, 1.0),
-        with(5.0, 4.0, 3.0, 2.0),
-        with(2.0, 10.0, 1.0, 3.0),
-    ]
+    let with =
+        |alpha, beta, vartheta, xi| ControllerParams { alpha, beta, vartheta, xi, ..ControllerParams::default() };
+    [with(4.0, 4.0, 2.0, 1.0), with(5.0, 4.0, 3.0, 2.0), with(2.0, 10.0, 1.0, 3.0)]
 }
 
 /// Zeroing controller (DESIGN.md sections 3 and 6): from the steady start F1 = F2 = 0 and they
@@ -519,9 +422,7 @@ fn gain_sets() -> [ControllerParams; 3] {
 #[test]
 fn constraints_stay_zero_from_the_steady_start() {
     let mut sim = default_sim();
-    let worst = record(&mut sim, 30.0)
-        .iter()
-        .fold(0.0f64, |m, r| r.f.iter().fold(m, |m, x| m.max(x.abs())));
+    let worst = record(&mut sim, 30.0).iter().fold(0.0f64, |m, r| r.f.iter().fold(m, |m, x| m.max(x.abs())));
     eprintln!("largest |F1|, |F1'|, |F2|, |F2'|: {worst:.1e}");
     assert!(worst < 1e-10, "{worst:e}");
 }
@@ -530,8 +431,7 @@ fn constraints_stay_zero_from_the_steady_start() {
 fn after_naive_switch(ctrl: ControllerParams) -> Simulator {
     let mut sim = simulator(RobotParams::default(), ctrl, Gait::default());
     sim.run_for(6.0).unwrap();
-    sim.request_switch(gait(0.6, 2.0), sim.eta(), SwitchRule::Naive, Infeasible::Reject)
-        .unwrap();
+    sim.request_switch(gait(0.6, 2.0), sim.eta(), SwitchRule::Naive, Infeasible::Reject).unwrap();
     sim
 }
 
@@ -550,10 +450,7 @@ fn f1_follows_its_error_dynamics_after_a_naive_switch() {
         );
         assert!(jump.abs() > 0.05, "the naive switch made F1 jump: {jump}");
         assert!(f1 < 1e-8, "F1 deviation {f1:e}");
-        assert!(
-            f2 < 1e-10 && records[0].f[2].abs() < 1e-10,
-            "F2 deviation {f2:e}"
-        );
+        assert!(f2 < 1e-10 && records[0].f[2].abs() < 1e-10, "F2 deviation {f2:e}");
     }
 }
 
@@ -564,32 +461,20 @@ fn f1_follows_its_error_dynamics_after_a_naive_switch() {
 fn f1_and_f2_follow_their_error_dynamics_after_torque_saturation() {
     for ctrl in gain_sets() {
         let limit = 1.0;
-        let ctrl = ControllerParams {
-            torque_limit: Some(limit),
-            ..ctrl
-        };
+        let ctrl = ControllerParams { torque_limit: Some(limit), ..ctrl };
         let mut sim = after_naive_switch(ctrl);
         let records = record(&mut sim, 25.0);
-        let last_saturated = records
-            .iter()
-            .rposition(|r| r.torque >= limit)
-            .expect("saturated");
+        let last_saturated = records.iter().rposition(|r| r.torque >= limit).expect("saturated");
         // A few steps of margin so that no RK4 stage of the compared steps saturated either.
         let free = &records[last_saturated + 5..];
         let [f1, f2] = error_dynamics_deviation(&ctrl, free);
-        let (f1_0, f2_0) = (
-            free[0].f[0].hypot(free[0].f[1]),
-            free[0].f[2].hypot(free[0].f[3]),
-        );
+        let (f1_0, f2_0) = (free[0].f[0].hypot(free[0].f[1]), free[0].f[2].hypot(free[0].f[3]));
         eprintln!(
             "gains {:?}: saturated until {:.2} s; |F1, F1'| = {f1_0:.1e}, |F2, F2'| = {f2_0:.1e}; deviation F1 {f1:.1e}, F2 {f2:.1e}",
             [ctrl.alpha, ctrl.beta, ctrl.vartheta, ctrl.xi],
             free[0].t
         );
-        assert!(
-            free.last().unwrap().t - free[0].t > 5.0,
-            "long enough unsaturated window"
-        );
+        assert!(free.last().unwrap().t - free[0].t > 5.0, "long enough unsaturated window");
         assert!(f2_0 > 1e-3, "saturation moved F2 off zero: {f2_0:e}");
         assert!(f1 < 1e-8 && f2 < 1e-8, "deviation F1 {f1:e}, F2 {f2:e}");
     }
@@ -602,15 +487,8 @@ fn f1_and_f2_follow_their_error_dynamics_after_torque_saturation() {
 /// Request a switch and run `seconds`; returns the final offset of the head (wheel 1) from the
 /// designed trace at the same arc length, head - trace(eta_1): once F1 has settled the head runs
 /// on a copy of the trace shifted by this constant vector.
-fn head_offset_after_switch(
-    sim: &mut Simulator,
-    g: Gait,
-    at_eta: f64,
-    rule: SwitchRule,
-    seconds: f64,
-) -> [f64; 2] {
-    sim.request_switch(g, at_eta, rule, Infeasible::Defer)
-        .unwrap();
+fn head_offset_after_switch(sim: &mut Simulator, g: Gait, at_eta: f64, rule: SwitchRule, seconds: f64) -> [f64; 2] {
+    sim.request_switch(g, at_eta, rule, Infeasible::Defer).unwrap();
     sim.run_for(seconds).unwrap();
     let (head, on_trace) = (sim.head(), sim.trace().position(sim.eta()));
     [head[0] - on_trace[0], head[1] - on_trace[1]]
@@ -627,28 +505,11 @@ fn norm(a: [f64; 2]) -> f64 {
 fn continuous_switch_keeps_the_head_on_the_trace_and_naive_switch_strays() {
     let (new_gait, crest) = (gait(FRAC_PI_4, 1.5), Gait::default().quarter_length);
     let mut sim = default_sim();
-    let continuous = norm(head_offset_after_switch(
-        &mut sim,
-        new_gait,
-        crest,
-        SwitchRule::Continuous,
-        30.0,
-    ));
-    let gap = sim
-        .trace()
-        .distance(sim.head(), sim.eta() - 1.0, sim.eta() + 1.0);
-    let naive = norm(head_offset_after_switch(
-        &mut default_sim(),
-        new_gait,
-        crest,
-        SwitchRule::Naive,
-        30.0,
-    ));
+    let continuous = norm(head_offset_after_switch(&mut sim, new_gait, crest, SwitchRule::Continuous, 30.0));
+    let gap = sim.trace().distance(sim.head(), sim.eta() - 1.0, sim.eta() + 1.0);
+    let naive = norm(head_offset_after_switch(&mut default_sim(), new_gait, crest, SwitchRule::Naive, 30.0));
     eprintln!("head offset after the switch: continuous {continuous:.1e} m (distance {gap:.1e} m), naive {naive:.3} m");
-    assert!(
-        continuous < 1e-9 && gap < 1e-9,
-        "continuous: {continuous:e}, {gap:e}"
-    );
+    assert!(continuous < 1e-9 && gap < 1e-9, "continuous: {continuous:e}, {gap:e}");
     assert!(naive > 0.1, "naive: {naive}");
 }
 
@@ -660,17 +521,13 @@ fn continuous_switch_keeps_the_head_on_the_trace_and_naive_switch_strays() {
 fn generic_continuous_switch_shifts_the_head_only_by_the_slope_transient() {
     let (new_gait, at_eta, seconds) = (gait(0.6, 1.5), 5.0, 30.0);
     let mut sim = default_sim();
-    let continuous =
-        head_offset_after_switch(&mut sim, new_gait, at_eta, SwitchRule::Continuous, seconds);
+    let continuous = head_offset_after_switch(&mut sim, new_gait, at_eta, SwitchRule::Continuous, seconds);
     let segments = sim.trace().segments();
     let (old, new) = (segments[0].gait, segments[1].gait);
     let eta_sw = segments[1].eta_start;
     let (before, after) = (old.angle_derivs(eta_sw), new.angle_derivs(eta_sw));
     assert!((eta_sw - at_eta).abs() < 1e-9, "switch point {eta_sw}");
-    assert!(
-        (before.0 - after.0).abs() < 1e-12,
-        "theta_d continuous: {before:?} {after:?}"
-    );
+    assert!((before.0 - after.0).abs() < 1e-12, "theta_d continuous: {before:?} {after:?}");
     assert_eq!(before.1 >= 0.0, after.1 >= 0.0, "slope sign kept");
     let ctrl = ControllerParams::default();
     let (v, h) = (ctrl.speed, 1e-3);
@@ -678,32 +535,17 @@ fn generic_continuous_switch_shifts_the_head_only_by_the_slope_transient() {
         let t = (k as f64 + 0.5) * h;
         let e = linear_decay(ctrl.alpha, ctrl.beta, 0.0, -v * (after.1 - before.1), t)[0];
         let normal = lateral(new.angle(eta_sw + v * t));
-        [
-            acc[0] + e * normal[0] * v * h,
-            acc[1] + e * normal[1] * v * h,
-        ]
+        [acc[0] + e * normal[0] * v * h, acc[1] + e * normal[1] * v * h]
     });
     let miss = norm([continuous[0] - predicted[0], continuous[1] - predicted[1]]);
-    let naive = norm(head_offset_after_switch(
-        &mut default_sim(),
-        new_gait,
-        at_eta,
-        SwitchRule::Naive,
-        seconds,
-    ));
+    let naive = norm(head_offset_after_switch(&mut default_sim(), new_gait, at_eta, SwitchRule::Naive, seconds));
     eprintln!(
         "head shift: continuous {:.3e} m, first-order prediction {:.3e} m (miss {miss:.1e} m), naive {naive:.3} m",
         norm(continuous),
         norm(predicted)
     );
-    assert!(
-        miss < 0.01 * norm(predicted),
-        "{continuous:?} vs {predicted:?}"
-    );
-    assert!(
-        norm(continuous) < 1e-2 && naive > 20.0 * norm(continuous),
-        "continuous {continuous:?}, naive {naive}"
-    );
+    assert!(miss < 0.01 * norm(predicted), "{continuous:?} vs {predicted:?}");
+    assert!(norm(continuous) < 1e-2 && naive > 20.0 * norm(continuous), "continuous {continuous:?}, naive {naive}");
 }
 
 /// DESIGN.md section 4, feasibility |theta_sw| <= w_b: at the crest of the default gait a
@@ -713,71 +555,36 @@ fn generic_continuous_switch_shifts_the_head_only_by_the_slope_transient() {
 fn infeasible_continuous_switch_is_rejected_or_deferred() {
     let mut sim = default_sim();
     let (small, crest) = (gait(0.3, 2.0), Gait::default().quarter_length);
-    let pending = sim
-        .request_switch(
-            gait(0.9, 2.0),
-            1.0,
-            SwitchRule::Continuous,
-            Infeasible::Reject,
-        )
-        .unwrap();
+    let pending = sim.request_switch(gait(0.9, 2.0), 1.0, SwitchRule::Continuous, Infeasible::Reject).unwrap();
     sim.run_for(1.0).unwrap();
     let before = (sim.state().to_vec(), sim.time(), sim.trace().clone());
-    let err = sim
-        .request_switch(small, crest, SwitchRule::Continuous, Infeasible::Reject)
-        .unwrap_err();
+    let err = sim.request_switch(small, crest, SwitchRule::Continuous, Infeasible::Reject).unwrap_err();
     match err {
-        SimError::InfeasibleSwitch {
-            eta_sw,
-            theta_sw_abs,
-            w_b,
-        } => {
+        SimError::InfeasibleSwitch { eta_sw, theta_sw_abs, w_b } => {
             assert_eq!((eta_sw, w_b), (crest, 0.3));
             assert!((theta_sw_abs - FRAC_PI_4).abs() < 1e-12, "{theta_sw_abs}");
         }
         other => panic!("expected InfeasibleSwitch, got {other:?}"),
     }
     assert!(!err.is_numerical());
-    assert_eq!(
-        (sim.state().to_vec(), sim.time(), sim.trace().clone()),
-        before
-    );
+    assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone()), before);
     assert_eq!(sim.pending_switch(), Some(pending));
 
     let mut sim = default_sim();
     let old = sim.gait();
-    let deferred = sim
-        .request_switch(small, crest, SwitchRule::Continuous, Infeasible::Defer)
-        .unwrap();
+    let deferred = sim.request_switch(small, crest, SwitchRule::Continuous, Infeasible::Defer).unwrap();
     let (theta, slope, _) = old.angle_derivs(deferred.eta);
-    assert!(
-        deferred.eta > crest && deferred.eta < crest + Gait::default().quarter_length,
-        "{}",
-        deferred.eta
-    );
-    assert!(
-        (theta.abs() - 0.3).abs() < 1e-12 && theta * slope < 0.0,
-        "|theta_d| falls to w_b there"
-    );
+    assert!(deferred.eta > crest && deferred.eta < crest + Gait::default().quarter_length, "{}", deferred.eta);
+    assert!((theta.abs() - 0.3).abs() < 1e-12 && theta * slope < 0.0, "|theta_d| falls to w_b there");
     while sim.pending_switch().is_some() {
         sim.step().unwrap();
     }
     let fired = sim.trace().segments()[1];
     let new_angle = fired.gait.angle_derivs(fired.eta_start);
-    eprintln!(
-        "deferred switch fired at {:.12} for {:.12}",
-        fired.eta_start, deferred.eta
-    );
+    eprintln!("deferred switch fired at {:.12} for {:.12}", fired.eta_start, deferred.eta);
     assert!((fired.eta_start - deferred.eta).abs() < 1e-9);
-    assert!(
-        (new_angle.0 - old.angle(fired.eta_start)).abs() < 1e-12
-            && (new_angle.0.abs() - 0.3).abs() < 1e-9
-    );
-    assert!(
-        new_angle.1.abs() < 1e-4,
-        "the new gait starts at its crest: slope {}",
-        new_angle.1
-    );
+    assert!((new_angle.0 - old.angle(fired.eta_start)).abs() < 1e-12 && (new_angle.0.abs() - 0.3).abs() < 1e-9);
+    assert!(new_angle.1.abs() < 1e-4, "the new gait starts at its crest: slope {}", new_angle.1);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -798,30 +605,19 @@ fn poses_over_a_cycle(sim: &mut Simulator, with_gaps: bool) -> Vec<Pose> {
     (0..samples)
         .map(|_| {
             sim.run_steps(per_sample).unwrap();
-            Pose {
-                wheels: sim.wheel_positions(),
-                gaps: if with_gaps {
-                    sim.trace_gaps()
-                } else {
-                    Vec::new()
-                },
-            }
+            Pose { wheels: sim.wheel_positions(), gaps: if with_gaps { sim.trace_gaps() } else { Vec::new() } }
         })
         .collect()
 }
 
 /// Largest gap of every wheel over the poses.
 fn max_gaps(poses: &[Pose]) -> Vec<f64> {
-    poses.iter().fold(vec![0.0; poses[0].gaps.len()], |m, p| {
-        m.iter().zip(&p.gaps).map(|(a, b)| a.max(*b)).collect()
-    })
+    poses.iter().fold(vec![0.0; poses[0].gaps.len()], |m, p| m.iter().zip(&p.gaps).map(|(a, b)| a.max(*b)).collect())
 }
 
 /// Largest |a - b| over matching entries.
 fn max_diff<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item = &'a f64>) -> f64 {
-    a.into_iter()
-        .zip(b)
-        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+    a.into_iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
 }
 
 /// Paper Fig. 6 (DESIGN.md sections 3 and 6): at w = pi/4, n = 10, 2l = 1 m the steady gap of
@@ -829,11 +625,7 @@ fn max_diff<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item 
 #[test]
 fn trace_gap_grows_toward_the_tail_and_shrinks_with_longer_cycles() {
     let gaps_for = |quarter| {
-        let mut sim = simulator(
-            RobotParams::default(),
-            ControllerParams::default(),
-            gait(FRAC_PI_4, quarter),
-        );
+        let mut sim = simulator(RobotParams::default(), ControllerParams::default(), gait(FRAC_PI_4, quarter));
         max_gaps(&poses_over_a_cycle(&mut sim, true))
     };
     let (short, long) = (gaps_for(1.25), gaps_for(2.5));
@@ -841,69 +633,31 @@ fn trace_gap_grows_toward_the_tail_and_shrinks_with_longer_cycles() {
     for g in [&short, &long] {
         let head_half = g[..g.len() / 2].iter().fold(0.0f64, |m, x| m.max(*x));
         assert!(g[0] < 1e-8, "the head traces the curve: {}", g[0]);
-        assert!(
-            g.windows(2).all(|w| w[1] > w[0]),
-            "grows link by link: {g:?}"
-        );
-        assert!(
-            g[g.len() - 1] > 2.0 * head_half,
-            "tail {} vs head half {head_half}",
-            g[g.len() - 1]
-        );
+        assert!(g.windows(2).all(|w| w[1] > w[0]), "grows link by link: {g:?}");
+        assert!(g[g.len() - 1] > 2.0 * head_half, "tail {} vs head half {head_half}", g[g.len() - 1]);
     }
-    assert!(
-        short.iter().zip(&long).skip(1).all(|(s, l)| *s > 2.5 * l),
-        "4L = 5: {short:?}, 4L = 10: {long:?}"
-    );
+    assert!(short.iter().zip(&long).skip(1).all(|(s, l)| *s > 2.5 * l), "4L = 5: {short:?}, 4L = 10: {long:?}");
 }
 
 /// Largest differences of the wheel positions and of the gaps (if asked for), eta for eta,
 /// between the default robot and robots with other masses, friction, gains and reference speed.
 fn kinematic_differences(with_gaps: bool) -> (f64, f64) {
     let reference = poses_over_a_cycle(&mut default_sim(), with_gaps);
-    let robot = RobotParams {
-        m: 3.0,
-        c_t: 0.5,
-        c_r: 0.2,
-        ..RobotParams::default()
-    };
+    let robot = RobotParams { m: 3.0, c_t: 0.5, c_r: 0.2, ..RobotParams::default() };
     let variants = [
         (robot, ControllerParams::default()),
         (
             RobotParams::default(),
-            ControllerParams {
-                alpha: 7.0,
-                beta: 3.0,
-                vartheta: 1.0,
-                xi: 4.0,
-                ..ControllerParams::default()
-            },
+            ControllerParams { alpha: 7.0, beta: 3.0, vartheta: 1.0, xi: 4.0, ..ControllerParams::default() },
         ),
-        (
-            RobotParams::default(),
-            ControllerParams {
-                speed: 0.25,
-                ..ControllerParams::default()
-            },
-        ),
-        (
-            robot,
-            ControllerParams {
-                speed: 1.0,
-                ..ControllerParams::default()
-            },
-        ),
+        (RobotParams::default(), ControllerParams { speed: 0.25, ..ControllerParams::default() }),
+        (robot, ControllerParams { speed: 1.0, ..ControllerParams::default() }),
     ];
     let (mut pose, mut gap) = (0.0f64, 0.0f64);
     for (robot, ctrl) in variants {
-        for (a, b) in poses_over_a_cycle(&mut simulator(robot, ctrl, Gait::default()), with_gaps)
-            .iter()
-            .zip(&reference)
+        for (a, b) in poses_over_a_cycle(&mut simulator(robot, ctrl, Gait::default()), with_gaps).iter().zip(&reference)
         {
-            pose = pose.max(max_diff(
-                a.wheels.iter().flatten(),
-                b.wheels.iter().flatten(),
-            ));
+            pose = pose.max(max_diff(a.wheels.iter().flatten(), b.wheels.iter().flatten()));
             gap = gap.max(max_diff(&a.gaps, &b.gaps));
         }
     }
@@ -938,11 +692,7 @@ fn steady_start_is_the_steady_gait_for_any_cycle_length() {
             sim.head(),
         )
         .unwrap();
-        let worst = sim
-            .theta()
-            .iter()
-            .zip(fresh.theta())
-            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        let worst = sim.theta().iter().zip(fresh.theta()).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         eprintln!("L = {quarter_length} m: largest link-angle difference {worst:.1e} rad");
         assert!(worst < 1e-4, "L = {quarter_length}: {worst:e}");
     }
@@ -966,26 +716,14 @@ fn trace_distance_is_exact_on_both_sides_of_a_bend() {
         let (x, (theta, slope, _)) = (trace.position(eta), trace.angle_derivs(eta));
         for offset in [-0.1, 0.1] {
             let n = lateral(theta);
-            let d = trace.distance(
-                [x[0] + offset * n[0], x[1] + offset * n[1]],
-                eta - 1.5,
-                eta + 1.5,
-            );
+            let d = trace.distance([x[0] + offset * n[0], x[1] + offset * n[1]], eta - 1.5, eta + 1.5);
             // The centre of curvature lies on the side of n where theta_d' > 0.
             let inside = usize::from(offset * slope > 0.0);
             worst[inside] = worst[inside].max((d - 0.1).abs());
         }
     }
-    eprintln!(
-        "distance error: outside the bend {:.1e} m, inside {:.1e} m",
-        worst[0], worst[1]
-    );
-    assert!(
-        worst[0] < 1e-9 && worst[1] < 1e-9,
-        "outside {:e}, inside {:e}",
-        worst[0],
-        worst[1]
-    );
+    eprintln!("distance error: outside the bend {:.1e} m, inside {:.1e} m", worst[0], worst[1]);
+    assert!(worst[0] < 1e-9 && worst[1] < 1e-9, "outside {:e}, inside {:e}", worst[0], worst[1]);
 }
 
 // ------------------------------------------------------------------------------------------
@@ -997,38 +735,21 @@ fn trace_distance_is_exact_on_both_sides_of_a_bend() {
 /// huge or NaN torques, and the failing step leaves the state unchanged.
 #[test]
 fn nearly_straight_body_is_a_singular_input() {
-    let mut sim = simulator(
-        RobotParams::default(),
-        ControllerParams::default(),
-        gait(1e-4, 2.5),
-    );
+    let mut sim = simulator(RobotParams::default(), ControllerParams::default(), gait(1e-4, 2.5));
     let before = (sim.state().to_vec(), sim.time(), sim.trace().clone());
     let err = sim.step().unwrap_err();
     eprintln!("{err}");
     assert!(err.is_numerical());
     match sim.diagnostics() {
-        Err(SimError::SingularInput {
-            sigma_min,
-            threshold,
-            ..
-        }) => {
-            assert!(
-                sigma_min.is_finite() && sigma_min < threshold,
-                "{sigma_min} vs {threshold}"
-            );
+        Err(SimError::SingularInput { sigma_min, threshold, .. }) => {
+            assert!(sigma_min.is_finite() && sigma_min < threshold, "{sigma_min} vs {threshold}");
         }
         other => panic!("expected SingularInput, got {other:?}"),
     }
     assert!(matches!(err, SimError::SingularInput { .. }));
-    assert_eq!(
-        (sim.state().to_vec(), sim.time(), sim.trace().clone()),
-        before
-    );
+    assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone()), before);
     assert_eq!(sim.run_steps(10), Err(err));
-    assert_eq!(
-        (sim.state().to_vec(), sim.time(), sim.trace().clone()),
-        before
-    );
+    assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone()), before);
 }
 
 /// Singularity (DESIGN.md section 2) with the threshold switched off (min_singular_value = 0 is
@@ -1036,36 +757,14 @@ fn nearly_straight_body_is_a_singular_input() {
 /// torques; rejecting the zero threshold as a parameter would be a fix too.
 #[test]
 fn straight_body_without_a_threshold_never_yields_nan_torques() {
-    let ctrl = ControllerParams {
-        min_singular_value: 0.0,
-        ..ControllerParams::default()
-    };
-    match Simulator::new(
-        RobotParams::default(),
-        ctrl,
-        IntegrationParams::default(),
-        gait(1e-300, 2.5),
-        0.0,
-        [0.0, 0.0],
-    ) {
-        Err(err) => assert!(
-            matches!(
-                err,
-                SimError::InvalidParam {
-                    name: "min_singular_value",
-                    ..
-                }
-            ),
-            "{err}"
-        ),
+    let ctrl = ControllerParams { min_singular_value: 0.0, ..ControllerParams::default() };
+    match Simulator::new(RobotParams::default(), ctrl, IntegrationParams::default(), gait(1e-300, 2.5), 0.0, [0.0, 0.0])
+    {
+        Err(err) => assert!(matches!(err, SimError::InvalidParam { name: "min_singular_value", .. }), "{err}"),
         Ok(mut sim) => {
             assert!(sim.step().unwrap_err().is_numerical());
             match sim.diagnostics() {
-                Ok(d) => panic!(
-                    "diagnostics returned torques {:?} and nudot {:?}",
-                    &d.torque[..3],
-                    d.nudot
-                ),
+                Ok(d) => panic!("diagnostics returned torques {:?} and nudot {:?}", &d.torque[..3], d.nudot),
                 Err(err) => assert!(err.is_numerical(), "{err}"),
             }
         }

@@ -6,12 +6,8 @@ use std::f64::consts::PI;
 use nalgebra::{DMatrix, DVector, Matrix2};
 use proptest::prelude::*;
 use snake_core::controller::control;
-use snake_core::dynamics::{
-    accelerations, evaluate, generalized_force, kinetic_energy, Scratch, Terms,
-};
-use snake_core::{
-    ControllerParams, Gait, IntegrationParams, RobotParams, Serpenoid, SimError, Simulator,
-};
+use snake_core::dynamics::{accelerations, evaluate, generalized_force, kinetic_energy, Scratch, Terms};
+use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Serpenoid, SimError, Simulator};
 
 // ------------------------------------------------------------------------------------------
 // Strategies
@@ -19,32 +15,20 @@ use snake_core::{
 
 /// Robots of 2..=20 links with link half-lengths, masses and friction over a wide range.
 fn robot_params() -> impl Strategy<Value = RobotParams> {
-    (
-        2usize..=20,
-        0.1f64..1.0,
-        0.2f64..5.0,
-        0.0f64..1.0,
-        0.0f64..0.2,
-    )
-        .prop_map(|(n, l, m, c_t, c_r)| RobotParams {
-            n,
-            l,
-            m,
-            c_t,
-            c_r,
-            ..RobotParams::default()
-        })
+    (2usize..=20, 0.1f64..1.0, 0.2f64..5.0, 0.0f64..1.0, 0.0f64..0.2).prop_map(|(n, l, m, c_t, c_r)| RobotParams {
+        n,
+        l,
+        m,
+        c_t,
+        c_r,
+        ..RobotParams::default()
+    })
 }
 
 /// Link angles (any heading, relative angles up to `max_relative` rad) and speeds nu = (v, omega).
 fn body_state(n: usize, max_relative: f64) -> impl Strategy<Value = (Vec<f64>, [f64; 2])> {
-    (
-        -PI..PI,
-        prop::collection::vec(-max_relative..max_relative, n - 1),
-        -2.0f64..2.0,
-        -2.0f64..2.0,
-    )
-        .prop_map(|(heading, relative, v, omega)| {
+    (-PI..PI, prop::collection::vec(-max_relative..max_relative, n - 1), -2.0f64..2.0, -2.0f64..2.0).prop_map(
+        |(heading, relative, v, omega)| {
             let theta = std::iter::once(heading)
                 .chain(relative.iter().scan(heading, |th, phi| {
                     *th -= phi;
@@ -52,7 +36,8 @@ fn body_state(n: usize, max_relative: f64) -> impl Strategy<Value = (Vec<f64>, [
                 }))
                 .collect();
             (theta, [v, omega])
-        })
+        },
+    )
 }
 
 /// Joint torques, N m.
@@ -71,14 +56,12 @@ struct Case {
 
 fn case(max_relative: f64) -> impl Strategy<Value = Case> {
     robot_params().prop_flat_map(move |robot| {
-        (body_state(robot.n, max_relative), torques(robot.n)).prop_map(
-            move |((theta, nu), torque)| Case {
-                robot,
-                theta,
-                nu,
-                torque,
-            },
-        )
+        (body_state(robot.n, max_relative), torques(robot.n)).prop_map(move |((theta, nu), torque)| Case {
+            robot,
+            theta,
+            nu,
+            torque,
+        })
     })
 }
 
@@ -90,21 +73,16 @@ fn serpenoid() -> impl Strategy<Value = Serpenoid> {
 
 /// Controller gains and reference speed, no torque limit.
 fn controller_params() -> impl Strategy<Value = ControllerParams> {
-    (
-        0.5f64..10.0,
-        0.5f64..10.0,
-        0.5f64..10.0,
-        0.5f64..10.0,
-        0.1f64..2.0,
-    )
-        .prop_map(|(alpha, beta, vartheta, xi, speed)| ControllerParams {
+    (0.5f64..10.0, 0.5f64..10.0, 0.5f64..10.0, 0.5f64..10.0, 0.1f64..2.0).prop_map(
+        |(alpha, beta, vartheta, xi, speed)| ControllerParams {
             alpha,
             beta,
             vartheta,
             xi,
             speed,
             ..ControllerParams::default()
-        })
+        },
+    )
 }
 
 // ------------------------------------------------------------------------------------------
@@ -131,15 +109,9 @@ fn input_matrix(s: &Scratch) -> DMatrix<f64> {
 
 /// Input power sum u_i phidot_i and dissipated power sum c_t v_i^2 + c_r thetadot_i^2.
 fn powers(c: &Case, s: &Scratch) -> (f64, f64) {
-    let input = c
-        .torque
-        .iter()
-        .enumerate()
-        .map(|(i, u)| u * s.joint_rate(i))
-        .sum();
-    let diss = (0..c.robot.n)
-        .map(|i| c.robot.c_t * s.wheel_speed[i].powi(2) + c.robot.c_r * s.link_rate[i].powi(2))
-        .sum();
+    let input = c.torque.iter().enumerate().map(|(i, u)| u * s.joint_rate(i)).sum();
+    let diss =
+        (0..c.robot.n).map(|i| c.robot.c_t * s.wheel_speed[i].powi(2) + c.robot.c_r * s.link_rate[i].powi(2)).sum();
     (input, diss)
 }
 
@@ -229,13 +201,7 @@ proptest! {
 
 /// A controller evaluation: state, time and gait.
 fn control_case() -> impl Strategy<Value = (Case, ControllerParams, Serpenoid, f64, f64)> {
-    (
-        case(0.9),
-        controller_params(),
-        serpenoid(),
-        0.0f64..100.0,
-        -0.5f64..0.5,
-    )
+    (case(0.9), controller_params(), serpenoid(), 0.0f64..100.0, -0.5f64..0.5)
         .prop_map(|(c, ctrl, gait, t, lag)| (c, ctrl, gait, t, ctrl.speed * t + lag))
 }
 
@@ -303,14 +269,7 @@ struct Params {
 
 impl Params {
     fn build(&self) -> Result<Simulator, SimError> {
-        Simulator::new(
-            self.robot,
-            self.ctrl,
-            self.integ,
-            self.gait,
-            0.0,
-            [0.0, 0.0],
-        )
+        Simulator::new(self.robot, self.ctrl, self.integ, self.gait, 0.0, [0.0, 0.0])
     }
 }
 
@@ -326,13 +285,7 @@ struct Field {
 /// Every real-valued field of RobotParams, ControllerParams, IntegrationParams and Gait, with the
 /// ranges documented in params.rs (half_width up to the default l = 0.5).
 fn fields() -> Vec<Field> {
-    let f = |name, lo, lo_open, hi, set| Field {
-        name,
-        lo,
-        lo_open,
-        hi,
-        set,
-    };
+    let f = |name, lo, lo_open, hi, set| Field { name, lo, lo_open, hi, set };
     vec![
         f("l", 0.0, true, 100.0, |p, x| p.robot.l = x),
         f("m", 0.0, true, 1e6, |p, x| p.robot.m = x),
@@ -344,18 +297,12 @@ fn fields() -> Vec<Field> {
         f("vartheta", 0.0, true, 1e4, |p, x| p.ctrl.vartheta = x),
         f("xi", 0.0, true, 1e4, |p, x| p.ctrl.xi = x),
         f("speed", 0.0, true, 100.0, |p, x| p.ctrl.speed = x),
-        f("torque_limit", 0.0, true, 1e9, |p, x| {
-            p.ctrl.torque_limit = Some(x)
-        }),
-        f("min_singular_value", 1e-12, false, 1.0, |p, x| {
-            p.ctrl.min_singular_value = x
-        }),
+        f("torque_limit", 0.0, true, 1e9, |p, x| p.ctrl.torque_limit = Some(x)),
+        f("min_singular_value", 1e-12, false, 1.0, |p, x| p.ctrl.min_singular_value = x),
         f("dt", 1e-6, false, 0.1, |p, x| p.integ.dt = x),
         f("w", 0.0, true, Gait::W_MAX, |p, x| p.gait.w = x),
         // Gait::quarter_length is reported under the paper's symbol L.
-        f("L", Gait::L_MIN, false, Gait::L_MAX, |p, x| {
-            p.gait.quarter_length = x
-        }),
+        f("L", Gait::L_MIN, false, Gait::L_MAX, |p, x| p.gait.quarter_length = x),
     ]
 }
 
@@ -400,9 +347,7 @@ fn assert_invalid<T>(result: Result<T, SimError>, name: &str) -> Result<(), Test
             prop_assert!(err.to_string().contains(name));
             Ok(())
         }
-        Err(other) => Err(TestCaseError::fail(format!(
-            "{name}: expected InvalidParam, got {other}"
-        ))),
+        Err(other) => Err(TestCaseError::fail(format!("{name}: expected InvalidParam, got {other}"))),
         Ok(_) => Err(TestCaseError::fail(format!("{name}: accepted"))),
     }
 }
@@ -440,19 +385,11 @@ proptest! {
 #[test]
 fn range_boundaries_are_accepted() {
     for field in fields() {
-        let ends = if field.lo_open {
-            vec![field.hi]
-        } else {
-            vec![field.lo, field.hi]
-        };
+        let ends = if field.lo_open { vec![field.hi] } else { vec![field.lo, field.hi] };
         for value in ends {
             let mut p = Params::default();
             (field.set)(&mut p, value);
-            let valid = p
-                .robot
-                .validate()
-                .and(p.ctrl.validate())
-                .and(p.integ.validate());
+            let valid = p.robot.validate().and(p.ctrl.validate()).and(p.integ.validate());
             assert_eq!(
                 valid.and(Gait::new(p.gait.w, p.gait.quarter_length).map(|_| ())),
                 Ok(()),
@@ -462,15 +399,7 @@ fn range_boundaries_are_accepted() {
         }
     }
     for n in [3, 256] {
-        assert_eq!(
-            RobotParams {
-                n,
-                ..RobotParams::default()
-            }
-            .validate(),
-            Ok(()),
-            "n = {n}"
-        );
+        assert_eq!(RobotParams { n, ..RobotParams::default() }.validate(), Ok(()), "n = {n}");
     }
 }
 
@@ -480,19 +409,10 @@ fn range_boundaries_are_accepted() {
 #[test]
 fn every_accepted_link_count_can_take_a_step() {
     for n in [2, 3, 4] {
-        let params = Params {
-            robot: RobotParams {
-                n,
-                ..RobotParams::default()
-            },
-            ..Params::default()
-        };
+        let params = Params { robot: RobotParams { n, ..RobotParams::default() }, ..Params::default() };
         match params.build() {
             Ok(mut sim) => assert_eq!(sim.step(), Ok(()), "n = {n} was accepted"),
-            Err(err) => assert!(
-                matches!(err, SimError::InvalidParam { name: "n", .. }),
-                "n = {n}: {err}"
-            ),
+            Err(err) => assert!(matches!(err, SimError::InvalidParam { name: "n", .. }), "n = {n}: {err}"),
         }
     }
 }

@@ -13,13 +13,27 @@ use snake_core::env::{observation_layout, Env as CoreEnv, EnvConfig, StepInfo, O
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::render::render_rgb;
 use snake_core::{
-    ControllerParams, Gait, Infeasible, IntegrationParams, RobotParams, SimError, Simulator as CoreSim,
-    SwitchRule,
+    ControllerParams, Gait, Infeasible, IntegrationParams, RobotParams, SimError, Simulator as CoreSim, SwitchRule,
 };
 
-create_exception!(snake_avoid._core, InvalidParameterError, PyValueError, "A parameter or input outside its allowed range.");
-create_exception!(snake_avoid._core, InfeasibleSwitchError, InvalidParameterError, "A continuous switch to an amplitude below the current desired angle.");
-create_exception!(snake_avoid._core, NumericalError, PyArithmeticError, "The simulation failed numerically (near-singular B or a non-finite state).");
+create_exception!(
+    snake_avoid._core,
+    InvalidParameterError,
+    PyValueError,
+    "A parameter or input outside its allowed range."
+);
+create_exception!(
+    snake_avoid._core,
+    InfeasibleSwitchError,
+    InvalidParameterError,
+    "A continuous switch to an amplitude below the current desired angle."
+);
+create_exception!(
+    snake_avoid._core,
+    NumericalError,
+    PyArithmeticError,
+    "The simulation failed numerically (near-singular B or a non-finite state)."
+);
 
 /// The one mapping of core errors to Python exceptions.
 fn to_py(err: SimError) -> PyErr {
@@ -71,9 +85,24 @@ impl Simulator {
         w=std::f64::consts::FRAC_PI_4, L=2.5, phase=0.0, head=(0.0, 0.0)))]
     #[allow(non_snake_case, clippy::too_many_arguments)]
     fn new(
-        n: i64, l: f64, m: f64, c_t: f64, c_r: f64, half_width: f64, alpha: f64, beta: f64,
-        vartheta: f64, xi: f64, speed: f64, torque_limit: Option<f64>, min_singular_value: f64,
-        dt: f64, w: f64, L: f64, phase: f64, head: (f64, f64),
+        n: i64,
+        l: f64,
+        m: f64,
+        c_t: f64,
+        c_r: f64,
+        half_width: f64,
+        alpha: f64,
+        beta: f64,
+        vartheta: f64,
+        xi: f64,
+        speed: f64,
+        torque_limit: Option<f64>,
+        min_singular_value: f64,
+        dt: f64,
+        w: f64,
+        L: f64,
+        phase: f64,
+        head: (f64, f64),
     ) -> PyResult<Self> {
         if !(3..=256).contains(&n) {
             return Err(invalid("n", n, "[3, 256]"));
@@ -119,19 +148,31 @@ impl Simulator {
     }
 
     #[getter]
-    fn n(&self) -> usize { self.sim.robot().n }
+    fn n(&self) -> usize {
+        self.sim.robot().n
+    }
     #[getter]
-    fn dt(&self) -> f64 { self.sim.dt() }
+    fn dt(&self) -> f64 {
+        self.sim.dt()
+    }
     #[getter]
-    fn time(&self) -> f64 { self.sim.time() }
+    fn time(&self) -> f64 {
+        self.sim.time()
+    }
     #[getter]
-    fn eta(&self) -> f64 { self.sim.eta() }
+    fn eta(&self) -> f64 {
+        self.sim.eta()
+    }
     /// (v, omega): rolling speed of wheel 1 and the head link's angular rate.
     #[getter]
-    fn nu<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.nu().to_vec().into_pyarray(py) }
+    fn nu<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.nu().to_vec().into_pyarray(py)
+    }
     /// Absolute link angles theta_i, clockwise from +y, head first.
     #[getter]
-    fn link_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.theta().to_vec().into_pyarray(py) }
+    fn link_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.theta().to_vec().into_pyarray(py)
+    }
     /// Relative joint angles phi_i = theta_i - theta_{i+1}.
     #[getter]
     fn joint_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
@@ -139,7 +180,9 @@ impl Simulator {
     }
     /// Wheel positions P_i (n x 2), head first.
     #[getter]
-    fn wheel_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> { points_array(py, &self.sim.wheel_positions()) }
+    fn wheel_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        points_array(py, &self.sim.wheel_positions())
+    }
     /// Joint positions ((n-1) x 2).
     #[getter]
     fn joint_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
@@ -148,13 +191,19 @@ impl Simulator {
     }
     /// Link end points ((n+1) x 2): head tip, joints, tail tip.
     #[getter]
-    fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> { points_array(py, &self.sim.body_points()) }
+    fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        points_array(py, &self.sim.body_points())
+    }
     /// Distance of every wheel to the designed trace (n,), m.
     #[getter]
-    fn trace_gaps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.trace_gaps().into_pyarray(py) }
+    fn trace_gaps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.trace_gaps().into_pyarray(py)
+    }
     /// (work in, |work| in, dissipated work) since the start, J.
     #[getter]
-    fn work<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> { self.sim.work().to_vec().into_pyarray(py) }
+    fn work<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.work().to_vec().into_pyarray(py)
+    }
     /// The gait in force: (w, L, psi).
     #[getter]
     fn gait(&self) -> (f64, f64, f64) {
@@ -163,7 +212,9 @@ impl Simulator {
     }
     /// Arc length at which a pending switch fires, or None.
     #[getter]
-    fn pending_switch(&self) -> Option<f64> { self.sim.pending_switch().map(|p| p.eta) }
+    fn pending_switch(&self) -> Option<f64> {
+        self.sim.pending_switch().map(|p| p.eta)
+    }
     /// Segments of the designed trace: dicts with eta_start, w, L, psi, x, y (start), axis_x.
     #[getter]
     fn segments<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
@@ -192,7 +243,13 @@ impl Simulator {
 
     /// Points of the designed trace's world curve between two arc lengths, every `ds` m (k x 2).
     #[pyo3(signature = (eta_from, eta_to, ds=0.05))]
-    fn trace_curve<'py>(&self, py: Python<'py>, eta_from: f64, eta_to: f64, ds: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn trace_curve<'py>(
+        &self,
+        py: Python<'py>,
+        eta_from: f64,
+        eta_to: f64,
+        ds: f64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         if !(eta_from.is_finite() && eta_to.is_finite() && eta_to > eta_from) {
             return Err(invalid("eta_to", eta_to, "finite and > eta_from"));
         }
@@ -286,9 +343,8 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
     let mut c = EnvConfig::default();
     for (key, value) in cfg.iter() {
         let key: String = key.extract()?;
-        let f = || -> PyResult<f64> {
-            value.extract::<f64>().map_err(|_| invalid(&key, value.to_string(), "a number"))
-        };
+        let f =
+            || -> PyResult<f64> { value.extract::<f64>().map_err(|_| invalid(&key, value.to_string(), "a number")) };
         if let Some((_, field)) = REAL_FIELDS.iter().find(|(name, _)| *name == key) {
             *field(&mut c) = f()?;
             continue;
@@ -309,7 +365,10 @@ fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
                 }
                 c.decision_steps = s as u32;
             }
-            "terminate_on_contact" => c.terminate_on_contact = value.extract().map_err(|_| invalid("terminate_on_contact", value.to_string(), "a bool"))?,
+            "terminate_on_contact" => {
+                c.terminate_on_contact =
+                    value.extract().map_err(|_| invalid("terminate_on_contact", value.to_string(), "a bool"))?
+            }
             other => return Err(invalid("config key", other, "a documented SnakeAvoid-v0 argument")),
         }
     }
@@ -352,8 +411,12 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> PyResult<Boun
 /// Episode totals that every step's info carries (besides `switches`).
 fn episode_totals(env: &CoreEnv) -> [(&'static str, f64); 4] {
     let s = env.stats();
-    [("energy", s.energy), ("episode_min_clearance", s.min_clearance), ("axis_offset", env.axis_offset()),
-     ("extra_path", s.extra_path)]
+    [
+        ("energy", s.energy),
+        ("episode_min_clearance", s.min_clearance),
+        ("axis_offset", env.axis_offset()),
+        ("extra_path", s.extra_path),
+    ]
 }
 
 fn info_fields(i: &StepInfo) -> [(&'static str, f64); 9] {
@@ -404,6 +467,8 @@ fn stats_dict<'py>(py: Python<'py>, env: &CoreEnv) -> PyResult<Bound<'py, PyDict
 }
 
 type ObstacleTuple = (String, f64, f64, f64, f64);
+/// What `Env.step` returns: (observation, reward, terminated, info).
+type EnvStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>);
 
 /// One SnakeAvoid environment in Rust (the Gymnasium class wraps it).
 #[pyclass(module = "snake_avoid._core")]
@@ -414,21 +479,32 @@ struct Env {
 #[pymethods]
 impl Env {
     #[new]
-    fn new(config: &Bound<'_, PyDict>, corridor_width: Option<f64>, obstacles: Vec<ObstacleTuple>, phase: f64) -> PyResult<Self> {
+    fn new(
+        config: &Bound<'_, PyDict>,
+        corridor_width: Option<f64>,
+        obstacles: Vec<ObstacleTuple>,
+        phase: f64,
+    ) -> PyResult<Self> {
         let cfg = config_from(config)?;
         let scenario = scenario_from(corridor_width, obstacles)?;
         Ok(Self { env: CoreEnv::new(cfg, scenario, phase).map_err(to_py)? })
     }
 
     /// Start an episode in a new scenario; returns the observation.
-    fn reset<'py>(&mut self, py: Python<'py>, corridor_width: Option<f64>, obstacles: Vec<ObstacleTuple>, phase: f64) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    fn reset<'py>(
+        &mut self,
+        py: Python<'py>,
+        corridor_width: Option<f64>,
+        obstacles: Vec<ObstacleTuple>,
+        phase: f64,
+    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
         let scenario = scenario_from(corridor_width, obstacles)?;
         self.env.reset(Some(scenario), phase).map_err(to_py)?;
         Ok(self.observation(py))
     }
 
     /// One env step (GIL released): (observation, reward, terminated, info).
-    fn step<'py>(&mut self, py: Python<'py>, action: (f64, f64, f64)) -> PyResult<(Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>)> {
+    fn step<'py>(&mut self, py: Python<'py>, action: (f64, f64, f64)) -> PyResult<EnvStep<'py>> {
         let env = &mut self.env;
         let info = py.detach(|| env.step([action.0, action.1, action.2])).map_err(to_py)?;
         Ok((self.observation(py), info.reward(), info.terminated, info_dict(py, &info, &self.env)?))
@@ -441,7 +517,9 @@ impl Env {
     }
 
     /// Totals of the episode so far.
-    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> { stats_dict(py, &self.env) }
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        stats_dict(py, &self.env)
+    }
 
     /// RGB frame (height x width x 3, uint8) showing `view` metres vertically.
     #[pyo3(signature = (width=480, height=480, view=14.0))]
@@ -451,7 +529,9 @@ impl Env {
 
     /// Link end points ((n+1) x 2).
     #[getter]
-    fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> { points_array(py, self.env.body_points()) }
+    fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        points_array(py, self.env.body_points())
+    }
 
     /// A batch of `k` copies of this environment in its current state (for planning by
     /// simulation from here).
@@ -462,11 +542,18 @@ impl Env {
         Ok(BatchEnv { batch: CoreBatch::new(vec![self.env.clone(); k], num_threads).map_err(to_py)? })
     }
     #[getter]
-    fn head(&self) -> (f64, f64) { let h = self.env.sim().head(); (h[0], h[1]) }
+    fn head(&self) -> (f64, f64) {
+        let h = self.env.sim().head();
+        (h[0], h[1])
+    }
     #[getter]
-    fn eta(&self) -> f64 { self.env.sim().eta() }
+    fn eta(&self) -> f64 {
+        self.env.sim().eta()
+    }
     #[getter]
-    fn time(&self) -> f64 { self.env.sim().time() }
+    fn time(&self) -> f64 {
+        self.env.sim().time()
+    }
     #[getter]
     fn gait(&self) -> (f64, f64, f64) {
         let g = self.env.sim().gait();
@@ -474,7 +561,13 @@ impl Env {
     }
     /// The trace's curve from `behind` m behind the head to `ahead` m ahead (k x 2).
     #[pyo3(signature = (behind=12.0, ahead=6.0, ds=0.05))]
-    fn trace_curve<'py>(&self, py: Python<'py>, behind: f64, ahead: f64, ds: f64) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    fn trace_curve<'py>(
+        &self,
+        py: Python<'py>,
+        behind: f64,
+        ahead: f64,
+        ds: f64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         if !(behind >= 0.0 && ahead >= 0.0 && behind + ahead > 0.0 && ds >= 1e-3 && behind + ahead < 1e5) {
             return Err(invalid("behind/ahead/ds", format!("{behind}/{ahead}/{ds}"), "behind, ahead >= 0, ds >= 1e-3"));
         }
@@ -483,7 +576,9 @@ impl Env {
     }
     /// Simulated seconds per env step.
     #[getter]
-    fn dt(&self) -> f64 { self.env.config().step_duration() }
+    fn dt(&self) -> f64 {
+        self.env.config().step_duration()
+    }
     /// The action that switches to (w, L) at fraction `at` of the interval (None: no switch).
     #[allow(non_snake_case)]
     #[pyo3(signature = (w, L, at=None))]
@@ -532,7 +627,9 @@ impl BatchEnv {
     }
 
     #[getter]
-    fn num_envs(&self) -> usize { self.batch.len() }
+    fn num_envs(&self) -> usize {
+        self.batch.len()
+    }
 
     /// Step every environment: `actions` (N x 3); `resets[i]`, if not None, restarts env i in
     /// that scenario instead; `active[i]` false leaves env i untouched (observed only). Returns (obs (N x D) float32, rewards (N,), terminated (N,), info)
@@ -547,14 +644,23 @@ impl BatchEnv {
         resets: Vec<Option<ResetSpec>>,
         active: Vec<bool>,
         observe: Observe,
-    ) -> PyResult<(Option<Bound<'py, PyArray2<f32>>>, Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyDict>)> {
+    ) -> PyResult<(
+        Option<Bound<'py, PyArray2<f32>>>,
+        Bound<'py, PyArray1<f64>>,
+        Bound<'py, PyArray1<bool>>,
+        Bound<'py, PyDict>,
+    )> {
         let n = self.batch.len();
         let a = actions.as_array();
         if a.shape() != [n, 3] {
             return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
         }
         if resets.len() != n || active.len() != n {
-            return Err(invalid("len(resets), len(active)", format!("{}, {}", resets.len(), active.len()), &n.to_string()));
+            return Err(invalid(
+                "len(resets), len(active)",
+                format!("{}, {}", resets.len(), active.len()),
+                &n.to_string(),
+            ));
         }
         let mut commands = Vec::with_capacity(n);
         for (i, r) in resets.into_iter().enumerate() {
@@ -607,7 +713,12 @@ impl BatchEnv {
 
     /// y of every env's rearmost body point (N,).
     fn tail_y<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let tails: Vec<f64> = self.batch.envs().iter().map(|e| e.body_points().iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)).collect();
+        let tails: Vec<f64> = self
+            .batch
+            .envs()
+            .iter()
+            .map(|e| e.body_points().iter().map(|p| p[1]).fold(f64::INFINITY, f64::min))
+            .collect();
         tails.into_pyarray(py)
     }
 
@@ -618,13 +729,26 @@ impl BatchEnv {
 
     /// RGB frame of env i.
     #[pyo3(signature = (i, width=480, height=480, view=14.0))]
-    fn render<'py>(&self, py: Python<'py>, i: usize, width: u32, height: u32, view: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
+    fn render<'py>(
+        &self,
+        py: Python<'py>,
+        i: usize,
+        width: u32,
+        height: u32,
+        view: f64,
+    ) -> PyResult<Bound<'py, PyArray3<u8>>> {
         frame(py, self.env(i)?, width, height, view)
     }
 }
 
 /// An RGB frame of `env` (height x width x 3, uint8), drawn with the GIL released.
-fn frame<'py>(py: Python<'py>, env: &CoreEnv, width: u32, height: u32, view: f64) -> PyResult<Bound<'py, PyArray3<u8>>> {
+fn frame<'py>(
+    py: Python<'py>,
+    env: &CoreEnv,
+    width: u32,
+    height: u32,
+    view: f64,
+) -> PyResult<Bound<'py, PyArray3<u8>>> {
     if !(16..=4096).contains(&width) || !(16..=4096).contains(&height) {
         return Err(invalid("width/height", format!("{width}x{height}"), "[16, 4096] each"));
     }
@@ -640,7 +764,15 @@ fn frame<'py>(py: Python<'py>, env: &CoreEnv, width: u32, height: u32, view: f64
 fn observation_fields(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
     let list = PyList::empty(py);
     for (name, lo, hi, unit) in observation_layout() {
-        list.append(PyTuple::new(py, [name.into_pyobject(py)?.into_any(), lo.into_pyobject(py)?.into_any(), hi.into_pyobject(py)?.into_any(), unit.into_pyobject(py)?.into_any()])?)?;
+        list.append(PyTuple::new(
+            py,
+            [
+                name.into_pyobject(py)?.into_any(),
+                lo.into_pyobject(py)?.into_any(),
+                hi.into_pyobject(py)?.into_any(),
+                unit.into_pyobject(py)?.into_any(),
+            ],
+        )?)?;
     }
     Ok(list)
 }
