@@ -1,5 +1,5 @@
 //! Criterion benchmarks of the hot paths: one RK4 step of the controlled robot, the same with the
-//! per-step clearance check, one env step (a decision of 20 RK4 steps), a batch step and the
+//! per-step clearance check, one env step (a decision of 10 RK4 steps), a batch step and the
 //! observation.
 //!
 //! `cargo bench -p snake_core --bench step` runs the whole suite in about two minutes (short
@@ -9,7 +9,7 @@
 //!
 //! Instruction counting: with `SNAKE_BENCH_STEPS=N` (and optionally `SNAKE_BENCH_N`, default 10)
 //! the binary skips criterion and runs N plain `Simulator::step()` calls, or with
-//! `SNAKE_BENCH_CONTACT=1` N steps of (b), each followed by its clearance check, so
+//! `SNAKE_BENCH_CONTACT=1` N steps of (b), each with its two clearance checks, so
 //!
 //! ```text
 //! SNAKE_BENCH_STEPS=1000  valgrind --tool=callgrind target/release/deps/step-* --bench
@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 use criterion::{BenchmarkId, Criterion, SamplingMode, Throughput};
 use snake_core::batch::{BatchEnv, Command};
 use snake_core::env::{Env, EnvConfig, StepInfo, OBS_DIM};
-use snake_core::geometry::{clearance, Clearance, Obstacle, Scenario, Shape};
+use snake_core::geometry::{clearance, Obstacle, Scenario, Shape};
 use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator};
 
 const SIZES: [usize; 4] = [5, 10, 20, 40];
@@ -111,15 +111,20 @@ impl AmongObstacles {
         chunk
     }
 
-    /// One step and the clearance check after it.
-    fn step(&mut self) -> Clearance {
+    /// One step and the two clearance checks the env does per step, halfway through it (the body
+    /// from RK4's dense output) and at its end; the smaller clearance.
+    fn step(&mut self) -> f64 {
         self.sim.step().expect("step");
+        let r = self.sim.robot().half_width;
+        self.sim.midstep_body_points_into(&mut self.points);
+        let halfway = clearance(&self.points, r, &self.scenario, snake_core::env::CLEARANCE_HORIZON);
         self.sim.body_points_into(&mut self.points);
-        clearance(&self.points, self.sim.robot().half_width, &self.scenario, snake_core::env::CLEARANCE_HORIZON)
+        let end = clearance(&self.points, r, &self.scenario, snake_core::env::CLEARANCE_HORIZON);
+        halfway.min.min(end.min)
     }
 }
 
-/// (b) One step plus the clearance check the env does after every step, among obstacles (the
+/// (b) One step plus the clearance checks the env does in every step, among obstacles (the
 /// restarts are outside the timing).
 fn rk4_step_with_contact(c: &mut Criterion) {
     let mut group = c.benchmark_group("rk4_step_with_contact");
@@ -156,7 +161,8 @@ fn env_scenario() -> Scenario {
     side_obstacles(200.0)
 }
 
-/// (c) One `Env::step` (20 RK4 steps by default with the clearance check after each) that never switches.
+/// (c) One `Env::step` (10 RK4 steps by default, the clearance checked halfway through and at the
+/// end of each) that never switches.
 /// A finished episode is reset outside the timing.
 fn env_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");
@@ -274,7 +280,7 @@ fn count_steps(steps: u64) {
         while left > 0 {
             let chunk = run.chunk(left);
             for _ in 0..chunk {
-                min_clearance = min_clearance.min(run.step().min);
+                min_clearance = min_clearance.min(run.step());
             }
             left -= chunk;
         }
