@@ -163,20 +163,26 @@ class Scenario:
         return max(o.y + o.half_extents()[1] for o in self.obstacles) + half_width
 
 
+def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
+    """`rng.uniform(*bounds)` bit for bit (numpy computes low + (high - low) * random()), at a
+    third of the cost of a scalar `uniform` call."""
+    lo, hi = bounds
+    return lo + (hi - lo) * rng.random()
+
+
 def _obstacle(rng: np.random.Generator, y: float, inside: float | None = None) -> Obstacle:
     """One obstacle at height y; with `inside` = W/2 it lies wholly within the corridor."""
     is_rect = rng.random() < RECT_PROBABILITY
     if is_rect:
-        width, depth = rng.uniform(*RECT_WIDTH), rng.uniform(*RECT_DEPTH)
+        width, depth = _uniform(rng, RECT_WIDTH), _uniform(rng, RECT_DEPTH)
         half = 0.5 * width
     else:
-        radius = rng.uniform(*CIRCLE_RADIUS)
+        radius = _uniform(rng, CIRCLE_RADIUS)
         half = radius
-    lo, hi = OBSTACLE_X if inside is None else (-inside + half, inside - half)
-    x = float(rng.uniform(lo, hi))
+    x = _uniform(rng, OBSTACLE_X if inside is None else (-inside + half, inside - half))
     if is_rect:
-        return Obstacle("rect", x, float(y), width=float(width), depth=float(depth))
-    return Obstacle("circle", x, float(y), radius=float(radius))
+        return Obstacle("rect", x, float(y), width=width, depth=depth)
+    return Obstacle("circle", x, float(y), radius=radius)
 
 
 def sample(family: str, rng: np.random.Generator) -> Scenario:
@@ -185,19 +191,19 @@ def sample(family: str, rng: np.random.Generator) -> Scenario:
         raise InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
     if family == "mixed":
         family = FAMILIES[int(rng.integers(0, 3))]
-    phase = float(rng.uniform(0.0, 2.0 * math.pi))
+    phase = _uniform(rng, (0.0, 2.0 * math.pi))
     width: float | None = None
     if family == "open":
-        obstacles = [_obstacle(rng, rng.uniform(*OBSTACLE_Y))]
+        obstacles = [_obstacle(rng, _uniform(rng, OBSTACLE_Y))]
     elif family == "corridor":
-        width = float(rng.uniform(*CORRIDOR_WIDTH))
-        obstacles = [_obstacle(rng, rng.uniform(*OBSTACLE_Y), inside=0.5 * width)]
+        width = _uniform(rng, CORRIDOR_WIDTH)
+        obstacles = [_obstacle(rng, _uniform(rng, OBSTACLE_Y), inside=0.5 * width)]
     else:
-        y = rng.uniform(*SLALOM_FIRST_Y)
+        y = _uniform(rng, SLALOM_FIRST_Y)
         obstacles = []
         for _ in range(SLALOM_COUNT):
             obstacles.append(_obstacle(rng, y))
-            y += rng.uniform(*SLALOM_SPACING)
+            y += _uniform(rng, SLALOM_SPACING)
     return Scenario(obstacles=tuple(obstacles), corridor_width=width, phase=phase, family=family)
 
 
