@@ -152,9 +152,10 @@ impl Default for EnvConfig {
         Self {
             robot: RobotParams::default(),
             ctrl: ControllerParams { speed: 1.0, torque_limit: Some(10.0), ..ControllerParams::default() },
-            // The gait is smooth: through switches, RK4 bodies at 50 ms and 1 ms agree to 2e-7 m.
-            // Contact is checked twice per step, every 2.5 cm of travel, which can miss only a
-            // graze shallower than h^2 / (8 R) ~ 1 mm past a capsule end (R = half_width).
+            // The gait is smooth: through switches, RK4 bodies at 50 ms agree with fine steps to
+            // ~1e-6 m (1e-5 m in a sharp switch's transient). Contact is checked twice per step,
+            // every 2.5 cm of travel, which can miss only a graze shallower than h^2 / (8 R) ~ 1 mm
+            // past a capsule end (R = half_width).
             integ: IntegrationParams { dt: 5e-2 },
             nominal: Gait::default(),
             decision_steps: 10,
