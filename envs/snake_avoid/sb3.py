@@ -47,14 +47,13 @@ class NativeVecEnv(VecEnv):
         self._episode_returns += rewards
         self._episode_lengths += 1
         dones = terminated | truncated
-        # Columns as Python lists once, not one numpy scalar per entry and env.
-        current = {k: info[k].tolist() for k in INFO_KEYS}
-        final = {k: info["final_info"][k].tolist() for k in INFO_KEYS} if "final_info" in info else current
+        # Columns as Python lists once, not one numpy scalar per entry and env. (The info of a
+        # sub-env that ended is its final step's: final_info holds the same arrays.)
+        columns = {k: info[k].tolist() for k in INFO_KEYS}
         infos: list[dict[str, Any]] = []
-        for i in range(self.num_envs):
-            source = final if dones[i] else current
-            d = {k: source[k][i] for k in INFO_KEYS}
-            if dones[i]:
+        for i, done in enumerate(dones.tolist()):
+            d = {k: columns[k][i] for k in INFO_KEYS}
+            if done:
                 d["terminal_observation"] = info["final_obs"][i]
                 d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 d["episode"] = {"r": float(self._episode_returns[i]), "l": int(self._episode_lengths[i])}

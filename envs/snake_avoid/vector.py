@@ -149,7 +149,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
         done = terminated | truncated
         if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and done.any():
             info["final_obs"] = obs.copy()
-            info["final_info"] = {k: v.copy() for k, v in info.items() if k != "final_obs"}
+            # The step's info is the final step's for every sub-env: final_info holds the same arrays.
+            info["final_info"] = {k: v for k, v in info.items() if k != "final_obs"}
             resets = [self._draw(i).core() if d else None for i, d in enumerate(done.tolist())]
             first, _, _, _ = self._core.step(self._zeros, resets, self._no_active, observe=done.tolist())
             obs[done] = first[done]  # the others' observations are still current

@@ -32,8 +32,10 @@ pub struct BatchEnv {
 }
 
 /// How long the pool's threads stay awake after a step, waiting for the next one: a sleeping
-/// thread takes ~100 us to wake on a small VM, which at N = 16 was a quarter of a step.
-const STAY_AWAKE: Duration = Duration::from_micros(300);
+/// thread takes ~100 us to wake on a small VM, which at N = 16 was a quarter of a step, and SB3's
+/// PPO leaves ~1 ms between steps (inference and bookkeeping). Awake threads yield their core to
+/// any other runnable thread, so the wait takes CPU time only from an idle core.
+const STAY_AWAKE: Duration = Duration::from_micros(2000);
 
 impl BatchEnv {
     /// `threads` = 1 steps sequentially on the caller's thread.
@@ -157,7 +159,7 @@ impl BatchEnv {
             pool.spawn(move || {
                 let start = Instant::now();
                 while !step_begun.load(Ordering::Acquire) && start.elapsed() < STAY_AWAKE {
-                    std::hint::spin_loop();
+                    std::thread::yield_now();
                 }
             });
         }

@@ -1,6 +1,6 @@
 args:
   env_id: SnakeAvoid-v0
-  exp_name: axis030
+  exp_name: ship
   seed: 1
   total_timesteps: 3000000
   scenario_family: mixed
@@ -11,12 +11,11 @@ args:
   eval_freq: 100000
   eval_episodes: 200
   runs_dir: /tmp/exp
-  hyperparams: /tmp/fzT/train/hyperparams.yml
+  hyperparams: /tmp/fzQ/train/hyperparams.yml
   progress_bar: false
   device: cpu
   demos: null
-  overrides:
-  - env_kwargs.reward_axis_weight=0.3
+  overrides: []
 hyperparams:
   n_envs: 16
   n_steps: 128
@@ -49,5 +48,6 @@ hyperparams:
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
-command: python -m train.ppo --exp-name axis030 --no-progress-bar --runs-dir /tmp/exp
-  --overrides env_kwargs.reward_axis_weight=0.3
+    reward_path_weight: 20.0
+command: python -m train.ppo --exp-name ship --no-progress-bar --runs-dir /tmp/exp
+  --seed 1
