@@ -352,8 +352,12 @@ pub struct Simulator {
     next: Vec<f64>,
     /// The state before a split step, restored if its second half fails.
     saved: Vec<f64>,
-    /// The state halfway through the last step (the current state before any step).
+    /// The state halfway through the last step (the current state before any step), unless
+    /// `mid_from_dense`.
     mid: Vec<f64>,
+    /// `mid` is still to be computed, on request, from the last plain step's dense output (its
+    /// start state is in `next`, its stages in `rk`).
+    mid_from_dense: bool,
     trace: Trace,
     pending: Option<PendingSwitch>,
     scratch: Scratch,
@@ -404,6 +408,7 @@ impl Simulator {
             next: state.clone(),
             saved: state.clone(),
             mid: state.clone(),
+            mid_from_dense: false,
             state,
             trace,
             pending: None,
@@ -494,6 +499,7 @@ impl Simulator {
     pub fn shift_x(&mut self, dx: f64) {
         self.state[X] += dx;
         self.mid[X] += dx;
+        self.next[X] += dx; // the dense output's start state, if `mid_from_dense`
         self.trace.shift_x(dx);
     }
 
@@ -512,13 +518,14 @@ impl Simulator {
     pub fn step(&mut self) -> SimResult<()> {
         let dt = self.dt;
         let gait = self.gait();
+        self.mid_from_dense = false;
         self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, dt, &mut self.next)?;
         match self.pending {
             Some(p) if self.next[ETA] >= p.eta => self.step_through_switch(p, dt),
             _ => {
-                self.rk.dense_into(&self.state, dt, 0.5, &mut self.mid);
                 std::mem::swap(&mut self.state, &mut self.next);
                 self.t += dt;
+                self.mid_from_dense = true;
                 Ok(())
             }
         }
@@ -587,7 +594,11 @@ impl Simulator {
 
     /// The body points halfway through the last step (RK4's dense output), for contact checks
     /// between the steps' ends.
-    pub fn midstep_body_points_into(&self, out: &mut [[f64; 2]]) {
+    pub fn midstep_body_points_into(&mut self, out: &mut [[f64; 2]]) {
+        if self.mid_from_dense {
+            self.rk.dense_into(&self.next, self.dt, 0.5, &mut self.mid);
+            self.mid_from_dense = false;
+        }
         body_points_of(&self.mid, self.model.robot.l, out);
     }
 
