@@ -1,5 +1,5 @@
 //! The hot path allocates nothing: `Simulator::step` without a pending switch and `Env::step`
-//! with an action that does not switch, counted by a global allocator (per thread, so that tests
+//! with an action that does not switch and its observation, counted by a global allocator (per thread, so that tests
 //! running in parallel do not disturb each other).
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -86,14 +86,21 @@ fn env_steps_without_a_switch_do_not_allocate() {
     let mut env = Env::new(EnvConfig::default(), scenario, 0.0).unwrap();
     let no_switch = [0.0, 0.0, -1.0];
     let mut infos = Vec::with_capacity(20);
+    let mut obs = vec![0.0f32; snake_core::env::OBS_DIM];
     let count = allocations_in(|| {
         for _ in 0..20 {
             infos.push(env.step(no_switch).unwrap());
+            env.observe(&mut obs);
         }
     });
     for info in &infos {
         assert!(!info.switch_requested && !info.contact && !info.numerical_failure, "{info:?}");
     }
     assert!(!infos.iter().any(|i| i.terminated), "the episode should still be running");
-    assert_eq!(count, 0, "{count} allocations in 20 env steps (2000 RK4 steps)");
+    assert_eq!(
+        count,
+        0,
+        "{count} allocations in 20 observed env steps ({} RK4 steps)",
+        20 * EnvConfig::default().decision_steps
+    );
 }
