@@ -1,6 +1,6 @@
-//! The hot path allocates nothing: `Simulator::step` without a pending switch and `Env::step`
-//! with an action that does not switch and its observation, counted by a global allocator (per thread, so that tests
-//! running in parallel do not disturb each other).
+//! The hot path allocates nothing: `Simulator::step` without a pending switch, and `Env::step`
+//! with an action that does not switch followed by its observation, counted by a global
+//! allocator (per thread, so that tests running in parallel do not disturb each other).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
