@@ -60,7 +60,9 @@ SnakeAvoid-v0:
   # instead of the env's 2: at 2 the policy raised the amplitude above nominal in 9 of 100
   # held-out episodes (0.038 m per episode on average; the hand-tuned rule, which only flattens,
   # scores 0). At 20, validation as above (25 ms steps): 92% / 0.70 m and no extra path at all
-  # (final model; 95% / 0.81 m / 0.035 m at 2).
+  # (final model; 95% / 0.81 m / 0.035 m at 2). At 50 ms steps on 300 validation scenarios
+  # (hand-tuned 59.7% / 0.82 m): seeds 1, 3, 4 92.7% / 0.81 m / 0 (shipped), 90.3% / 0.88 m /
+  # 0.0001 m, 92.7% / 0.77 m / 0.009 m; at 6, seeds 1, 2: 90.7% / 0.005 m, 91.7% / 0.027 m.
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
