@@ -149,6 +149,46 @@ def test_vector_reset_with_seed_list_and_pinned_scenario(make_vec: Callable[...,
         venv.reset(seed=[1, 2, 3])
 
 
+def test_pinned_and_masked_resets_keep_each_sub_envs_draws_in_order(pass_scenario: dict) -> None:
+    """The vector env draws each episode's scenario ahead (the core restarts ended episodes
+    itself); a sub-env must still meet the scenarios a single env would: reset(seed), a pinned
+    episode, unseeded resets, a masked reset, then autoresets."""
+    venv = SnakeAvoidVectorEnv(num_envs=2, max_episode_steps=3)
+    singles = [gym.make("SnakeAvoid-v0").unwrapped for _ in range(2)]
+    history: list[list[Any]] = [[], []]
+    expected: list[list[Any]] = [[], []]
+
+    def record(which: list[bool]) -> None:
+        for i, env in enumerate(singles):
+            if which[i]:
+                history[i].append(venv.scenarios[i])
+                expected[i].append(env.scenario)
+
+    venv.reset(seed=5)
+    for i, env in enumerate(singles):
+        env.reset(seed=5 + i)
+    record([True, True])
+    venv.reset(options={"scenario": pass_scenario})
+    for env in singles:
+        env.reset(options={"scenario": pass_scenario})
+    record([True, True])
+    venv.reset()
+    for env in singles:
+        env.reset()
+    record([True, True])
+    venv.reset(options={"reset_mask": [False, True]})
+    singles[1].reset()
+    record([False, True])
+    for _ in range(3):  # two episodes of 3 steps each, truncated: the restarts of NEXT_STEP
+        for t in range(4):
+            venv.step(np.zeros((2, 3)))
+        for env in singles:
+            env.reset()
+        record([True, True])
+    assert [len(h) for h in history] == [6, 7]
+    assert history == expected
+
+
 def test_one_scenario_family_per_sub_env() -> None:
     venv = SnakeAvoidVectorEnv(num_envs=3, scenario_family=["open", "slalom", "corridor"])
     for seed in range(3):

@@ -10,6 +10,7 @@ from typing import Any, Sequence
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -79,22 +80,23 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
         self.scenarios = [sample(f, np.random.default_rng(0)) for f in self.families]
+        #: Per sub-env, the scenario of its next episode, drawn ahead and queued in the core, which
+        #: restarts ended episodes itself. Each generator still draws its scenarios in episode order.
+        self._queued = list(self.scenarios)
         self._core = _core.BatchEnv(self._config, [s.core() for s in self.scenarios], threads)
-        self._needs_reset = np.zeros(num_envs, dtype=bool)
-        self._steps = np.zeros(num_envs, dtype=np.int64)
         self._zeros = np.zeros((num_envs, 3))
-        # The per-step arguments of the core's step that rarely change, built once.
-        self._no_resets: list[None] = [None] * num_envs
-        self._all_active, self._no_active = [True] * num_envs, [False] * num_envs
+        self._no_active = [False] * num_envs
+        self._autoreset = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
 
     @property
     def dt(self) -> float:
         """Simulated seconds per env step."""
         return float(self._config["decision_steps"] * self._config["dt"])
 
-    def _draw(self, i: int) -> Scenario:
-        self.scenarios[i] = sample(self.families[i], self._rngs[i])
-        return self.scenarios[i]
+    def _queue_next(self, i: int) -> None:
+        """Draw sub-env i's next scenario and queue it in the core."""
+        self._queued[i] = sample(self.families[i], self._rngs[i])
+        self._core.queue_reset(i, self._queued[i].core())
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         if isinstance(seed, int) or seed is None:
@@ -103,61 +105,50 @@ class SnakeAvoidVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != self.num_envs:
                 raise _core.InvalidParameterError(f"invalid len(seed) = {len(seeds)}: allowed {self.num_envs}")
-        for i, s in enumerate(seeds):
-            if s is not None or not hasattr(self, "_seeded"):
-                self._rngs[i], _ = seeding.np_random(s)
-        self._seeded = True
         options = options or {}
         unknown = set(options) - {*RESET_OPTION_KEYS, "reset_mask"}
         if unknown:
             raise _core.InvalidParameterError(f"invalid reset options {sorted(unknown)}: allowed {[*RESET_OPTION_KEYS, 'reset_mask']}")
         mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
         pinned = options.get("scenario")
+        if pinned is not None:  # validated before anything changes
+            pinned = [Scenario.from_dict(pinned[i] if isinstance(pinned, (list, tuple)) else pinned) for i in range(self.num_envs)]
+        reseeded = [s is not None or not hasattr(self, "_seeded") for s in seeds]
+        for i, s in enumerate(seeds):
+            if reseeded[i]:
+                self._rngs[i], _ = seeding.np_random(s)
+        self._seeded = True
         resets = []
         for i in range(self.num_envs):
             if not mask[i]:
                 resets.append(None)
-            elif pinned is not None:
-                self.scenarios[i] = Scenario.from_dict(pinned[i] if isinstance(pinned, (list, tuple)) else pinned)
-                resets.append(self.scenarios[i].core())
-            else:
-                resets.append(self._draw(i).core())
+                continue
+            if reseeded[i]:
+                self._queued[i] = sample(self.families[i], self._rngs[i])
+            self.scenarios[i] = self._queued[i] if pinned is None else pinned[i]
+            resets.append(self.scenarios[i].core())
         obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
-        self._steps[mask] = 0
-        self._needs_reset[mask] = False
+        for i in np.flatnonzero(mask).tolist():
+            if pinned is None:
+                self._queue_next(i)
+            elif reseeded[i]:  # a pinned episode leaves the drawn scenario for the next one
+                self._core.queue_reset(i, self._queued[i].core())
         return obs, {"clearance": info["min_clearance"]}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 3) or not np.isfinite(a).all():
-            raise ValueError(f"invalid actions: allowed finite values of shape ({self.num_envs}, 3)")
-        was_reset = self._needs_reset
-        any_reset = bool(was_reset.any())  # only in NEXT_STEP mode: the step after an episode ended
-        resets = [self._draw(i).core() if r else None for i, r in enumerate(was_reset.tolist())] if any_reset else self._no_resets
-        obs, rewards, terminated, info = self._core.step(a, resets, self._all_active)
-        if any_reset:
-            self._steps[~was_reset] += 1
-            self._steps[was_reset] = 0
-            rewards[was_reset] = 0.0
-            terminated &= ~was_reset
-        else:
-            self._steps += 1
-        if self.max_episode_steps is not None:
-            truncated = ~terminated & (self._steps >= self.max_episode_steps)  # a reset sub-env is at step 0
-        else:
-            truncated = np.zeros(self.num_envs, dtype=bool)
-        done = terminated | truncated
-        if self.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP and done.any():
-            info["final_obs"] = obs.copy()
-            # The step's info is the final step's for every sub-env: final_info holds the same arrays.
-            info["final_info"] = {k: v for k, v in info.items() if k != "final_obs"}
-            resets = [self._draw(i).core() if d else None for i, d in enumerate(done.tolist())]
-            first, _, _, _ = self._core.step(self._zeros, resets, self._no_active, observe=done.tolist())
-            obs[done] = first[done]  # the others' observations are still current
-            self._steps[done] = 0
-            self._needs_reset = np.zeros(self.num_envs, dtype=bool)
-        else:
-            self._needs_reset = done
+        if not hasattr(self, "_seeded"):
+            raise ResetNeeded("SnakeAvoidVectorEnv.step() called before reset()")
+        # The core checks the actions' shape and finiteness before it changes anything.
+        obs, rewards, terminated, truncated, restarted, final_obs, info = self._core.step_autoreset(
+            np.asarray(actions, dtype=np.float64), self._autoreset, self.max_episode_steps)
+        if restarted.any():
+            for i in np.flatnonzero(restarted).tolist():
+                self.scenarios[i] = self._queued[i]
+                self._queue_next(i)
+            if self._autoreset == "same_step":
+                info["final_obs"] = final_obs
+                # The step's info is the final step's for every sub-env: final_info holds the same arrays.
+                info["final_info"] = {k: v for k, v in info.items() if k != "final_obs"}
         return obs, rewards, terminated, truncated, info
 
     def episode_stats(self, i: int) -> dict[str, Any]:

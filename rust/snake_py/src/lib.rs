@@ -3,12 +3,12 @@
 //! lives here.
 
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2, PyReadonlyArrayDyn};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyArithmeticError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
-use snake_core::batch::{BatchEnv as CoreBatch, Command};
+use snake_core::batch::{Autoreset, BatchEnv as CoreBatch, Command, EpisodeTotals, Outcome};
 use snake_core::env::{observation_layout, Env as CoreEnv, EnvConfig, StepInfo, OBS_DIM};
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::render::render_rgb;
@@ -401,22 +401,44 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> PyResult<Boun
         d.set_item(k, v)?;
     }
     d.set_item("clearance", i.min_clearance)?;
-    d.set_item("switches", env.stats().switches)?;
-    for (k, v) in episode_totals(env) {
+    let totals = EpisodeTotals::of(env);
+    d.set_item("switches", totals.switches)?;
+    for (k, v) in episode_totals(&totals) {
         d.set_item(k, v)?;
     }
     Ok(d)
 }
 
 /// Episode totals that every step's info carries (besides `switches`).
-fn episode_totals(env: &CoreEnv) -> [(&'static str, f64); 4] {
-    let s = env.stats();
+fn episode_totals(t: &EpisodeTotals) -> [(&'static str, f64); 4] {
     [
-        ("energy", s.energy),
-        ("episode_min_clearance", s.min_clearance),
-        ("axis_offset", env.axis_offset()),
-        ("extra_path", s.extra_path),
+        ("energy", t.energy),
+        ("episode_min_clearance", t.min_clearance),
+        ("axis_offset", t.axis_offset),
+        ("extra_path", t.extra_path),
     ]
+}
+
+/// A batch step's info: a dict of arrays (one entry per env) with the keys of `info_dict`.
+fn info_columns<'py>(py: Python<'py>, infos: &[StepInfo], totals: &[EpisodeTotals]) -> PyResult<Bound<'py, PyDict>> {
+    let info = PyDict::new(py);
+    for k in 0..info_fields(&StepInfo::default()).len() {
+        let name = info_fields(&infos[0])[k].0;
+        let col: Vec<f64> = infos.iter().map(|i| info_fields(i)[k].1).collect();
+        info.set_item(name, col.into_pyarray(py))?;
+    }
+    for k in 0..info_flags(&StepInfo::default()).len() {
+        let name = info_flags(&infos[0])[k].0;
+        let col: Vec<bool> = infos.iter().map(|i| info_flags(i)[k].1).collect();
+        info.set_item(name, col.into_pyarray(py))?;
+    }
+    info.set_item("clearance", info.get_item("min_clearance")?)?;
+    info.set_item("switches", totals.iter().map(|t| t.switches).collect::<Vec<u64>>().into_pyarray(py))?;
+    for k in 0..episode_totals(&totals[0]).len() {
+        let col: Vec<f64> = totals.iter().map(|t| episode_totals(t)[k].1).collect();
+        info.set_item(episode_totals(&totals[0])[k].0, col.into_pyarray(py))?;
+    }
+    Ok(info)
 }
 
 fn info_fields(i: &StepInfo) -> [(&'static str, f64); 9] {
@@ -467,6 +489,17 @@ fn stats_dict<'py>(py: Python<'py>, env: &CoreEnv) -> PyResult<Bound<'py, PyDict
 }
 
 type ObstacleTuple = (String, f64, f64, f64, f64);
+/// What `BatchEnv.step_autoreset` returns: (obs, rewards, terminated, truncated, restarted,
+/// final_obs, info).
+type AutoresetStep<'py> = (
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray2<f32>>,
+    Bound<'py, PyDict>,
+);
 /// What `Env.step` returns: (observation, reward, terminated, info).
 type EnvStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>);
 
@@ -685,30 +718,70 @@ impl BatchEnv {
             Observe::Rows(rows) => batch.step_observing(&commands, rows, &mut obs, &mut infos),
         })
         .map_err(to_py)?;
-        let info = PyDict::new(py);
-        for k in 0..info_fields(&StepInfo::default()).len() {
-            let name = info_fields(&infos[0])[k].0;
-            let col: Vec<f64> = infos.iter().map(|i| info_fields(i)[k].1).collect();
-            info.set_item(name, col.into_pyarray(py))?;
-        }
-        for k in 0..info_flags(&StepInfo::default()).len() {
-            let name = info_flags(&infos[0])[k].0;
-            let col: Vec<bool> = infos.iter().map(|i| info_flags(i)[k].1).collect();
-            info.set_item(name, col.into_pyarray(py))?;
-        }
-        info.set_item("clearance", info.get_item("min_clearance")?)?;
-        let envs = self.batch.envs();
-        let switches: Vec<u64> = envs.iter().map(|e| e.stats().switches).collect();
-        info.set_item("switches", switches.into_pyarray(py))?;
-        let totals: Vec<_> = envs.iter().map(episode_totals).collect();
-        for k in 0..totals[0].len() {
-            let col: Vec<f64> = totals.iter().map(|t| t[k].1).collect();
-            info.set_item(totals[0][k].0, col.into_pyarray(py))?;
-        }
+        let totals: Vec<EpisodeTotals> = self.batch.envs().iter().map(EpisodeTotals::of).collect();
+        let info = info_columns(py, &infos, &totals)?;
         let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
         let terminated: Vec<bool> = infos.iter().map(|i| i.terminated).collect();
         let obs = observed.then(|| Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py));
         Ok((obs, rewards.into_pyarray(py), terminated.into_pyarray(py), info))
+    }
+
+    /// Set the scenario env `i` restarts in when `step_autoreset` ends its episode (a reset spec
+    /// as in `resets` of `step`).
+    fn queue_reset(&mut self, i: usize, spec: ResetSpec) -> PyResult<()> {
+        if i >= self.batch.len() {
+            return Err(invalid("i", i, &format!("[0, {})", self.batch.len())));
+        }
+        let (cw, obstacles, phase) = spec;
+        self.batch.queue_reset(i, scenario_from(cw, obstacles)?, phase);
+        Ok(())
+    }
+
+    /// Step every env with `actions` (N x 3), restarting those whose episode ends (terminated,
+    /// or truncated at `max_episode_steps`) in their queued scenario, in autoreset `mode`
+    /// ("next_step" or "same_step"). Returns (obs, rewards, terminated, truncated, restarted,
+    /// final_obs, info): final_obs (N x D) holds the last observation of the envs that ended in a
+    /// same-step restart (zeros elsewhere); info as in `step`, read before any restart.
+    #[allow(clippy::type_complexity)]
+    #[pyo3(signature = (actions, mode, max_episode_steps=None))]
+    fn step_autoreset<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArrayDyn<'py, f64>,
+        mode: &str,
+        max_episode_steps: Option<u64>,
+    ) -> PyResult<AutoresetStep<'py>> {
+        let n = self.batch.len();
+        let a = actions.as_array();
+        if a.shape() != [n, 3] {
+            return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
+        }
+        let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
+        let mode = match mode {
+            "next_step" => Autoreset::NextStep,
+            "same_step" => Autoreset::SameStep,
+            _ => return Err(invalid("mode", mode, "'next_step' or 'same_step'")),
+        };
+        let actions: Vec<[f64; 3]> = a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
+        let mut obs = vec![0.0f32; n * OBS_DIM];
+        let mut final_obs = vec![0.0f32; n * OBS_DIM];
+        let mut outcomes = vec![Outcome::default(); n];
+        let batch = &mut self.batch;
+        py.detach(|| batch.step_autoreset(&actions, mode, max_episode_steps, &mut obs, &mut final_obs, &mut outcomes))
+            .map_err(to_py)?;
+        let infos: Vec<StepInfo> = outcomes.iter().map(|o| o.info).collect();
+        let totals: Vec<EpisodeTotals> = outcomes.iter().map(|o| o.totals).collect();
+        let info = info_columns(py, &infos, &totals)?;
+        let column = |f: fn(&Outcome) -> bool| outcomes.iter().map(f).collect::<Vec<bool>>().into_pyarray(py);
+        Ok((
+            Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py),
+            infos.iter().map(StepInfo::reward).collect::<Vec<f64>>().into_pyarray(py),
+            column(|o| o.info.terminated),
+            column(|o| o.truncated),
+            column(|o| o.restarted),
+            Array2::from_shape_vec((n, OBS_DIM), final_obs).expect("n x D").into_pyarray(py),
+            info,
+        ))
     }
 
     /// y of every env's rearmost body point (N,).
