@@ -12,7 +12,7 @@ use crate::geometry::{clearance, Clearance, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
 use crate::steady::SteadyGait;
-use crate::trace::{bessel_j, SwitchRule};
+use crate::trace::{bessel_j, SeriesGait, SwitchRule};
 
 /// Clearances beyond this are reported as this, m.
 pub const CLEARANCE_HORIZON: f64 = 5.0;
@@ -292,8 +292,8 @@ pub struct Env {
     /// Steady shapes of the nominal gait, from which every episode starts.
     steady: SteadyGait,
     points: Vec<[f64; 2]>,
-    /// J_0(w0) of the nominal gait: forward progress per metre of trace.
-    nominal_j0: f64,
+    /// The nominal gait with its Bessel series (J_0(w0): forward progress per metre of trace).
+    nominal: SeriesGait,
     /// Extra path per metre of trace for the gait in force: max(0, 1 - J0(w)/J0(w0)).
     path_rate: f64,
     last_clearance: Clearance,
@@ -311,7 +311,7 @@ impl Env {
         let mut env = Self {
             steady,
             points: vec![[0.0; 2]; cfg.robot.n + 1],
-            nominal_j0: bessel_j(cfg.nominal.w)[0],
+            nominal: SeriesGait::new(cfg.nominal),
             path_rate: 0.0,
             cfg,
             scenario,
@@ -432,7 +432,7 @@ impl Env {
                 segments = self.sim.trace().segments().len();
                 self.stats.switches += 1;
                 let j0 = bessel_j(self.sim.gait().w)[0];
-                self.path_rate = (1.0 - j0 / self.nominal_j0).max(0.0);
+                self.path_rate = (1.0 - j0 / self.nominal.j0()).max(0.0);
             }
             // Contact is sampled twice per RK4 step: halfway (dense output) and at its end. An
             // episode that ends at a contact counts no sample after the first one in contact.
@@ -540,7 +540,7 @@ impl Env {
     /// deferred to the first feasible point if needed), relative to the course line.
     pub fn nominal_axis_if_resumed(&self) -> f64 {
         let eta = self.sim.gait().next_feasible_point(self.sim.eta(), self.cfg.nominal.w);
-        self.sim.trace().axis_if_switched(eta, self.cfg.nominal).unwrap_or_else(|_| self.axis_offset())
+        self.sim.trace().axis_if_switched(eta, &self.nominal).unwrap_or_else(|_| self.axis_offset())
     }
 }
 

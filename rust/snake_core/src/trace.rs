@@ -138,13 +138,7 @@ impl Segment {
     fn new(eta_start: f64, gait: Serpenoid, start_xy: [f64; 2]) -> Self {
         let bessel = bessel_j(gait.w);
         let phase0 = gait.k * eta_start + gait.psi;
-        // Cycle mean of x: x_start + sum_odd 2 J_m cos(m phase0) / (m k).
-        let mut mean_dx = 0.0;
-        for_multiples(phase0, |m, _, cos_m| {
-            if m % 2 == 1 {
-                mean_dx += 2.0 * bessel[m] * cos_m / (m as f64 * gait.k);
-            }
-        });
+        let mean_dx = cycle_mean_dx(&bessel, gait.k, phase0);
         let mut coef = [0.0; BESSEL_TERMS];
         for (m, c) in coef.iter_mut().enumerate().skip(1) {
             *c = 2.0 * bessel[m] / (m as f64 * gait.k);
@@ -157,10 +151,19 @@ impl Segment {
     /// World position of the trace at `eta` (extrapolating the segment's own gait), paper eq. 3
     /// integrated in closed form.
     pub fn position(&self, eta: f64) -> [f64; 2] {
+        self.position_and_angle(eta).0
+    }
+
+    /// `position(eta)` and theta_d(eta), which shares its sine of the phase.
+    fn position_and_angle(&self, eta: f64) -> ([f64; 2], f64) {
         let phase = self.gait.k * eta + self.gait.psi;
         let mut dx = 0.0;
         let mut dy = self.bessel[0] * (eta - self.eta_start);
+        let mut sin_phase = 0.0;
         for_multiples(phase, |m, sin_m, cos_m| {
+            if m == 1 {
+                sin_phase = sin_m;
+            }
             if m % 2 == 1 {
                 dx -= self.coef[m] * cos_m;
             } else {
@@ -174,13 +177,44 @@ impl Segment {
                 dy -= self.start_terms[m];
             }
         }
-        [self.start_xy[0] + dx, self.start_xy[1] + dy]
+        ([self.start_xy[0] + dx, self.start_xy[1] + dy], self.gait.w * sin_phase)
     }
 }
 
 impl Segment {
     /// J_0(w): forward progress per metre of this segment's trace.
     pub fn bessel_j0(&self) -> f64 {
+        self.bessel[0]
+    }
+}
+
+/// x's cycle mean minus x at the start of a segment with wavenumber `k` and phase `phase0` there:
+/// sum_odd 2 J_m(w) cos(m phase0) / (m k), from `bessel` = J_m(w).
+fn cycle_mean_dx(bessel: &[f64; BESSEL_TERMS], k: f64, phase0: f64) -> f64 {
+    let mut mean_dx = 0.0;
+    for_multiples(phase0, |m, _, cos_m| {
+        if m % 2 == 1 {
+            mean_dx += 2.0 * bessel[m] * cos_m / (m as f64 * k);
+        }
+    });
+    mean_dx
+}
+
+/// A gait with its Bessel series J_m(w), computed once for repeated
+/// [`Trace::axis_if_switched`] queries.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SeriesGait {
+    pub gait: Gait,
+    bessel: [f64; BESSEL_TERMS],
+}
+
+impl SeriesGait {
+    pub fn new(gait: Gait) -> Self {
+        Self { gait, bessel: bessel_j(gait.w) }
+    }
+
+    /// J_0(w): forward progress per metre of trace.
+    pub fn j0(&self) -> f64 {
         self.bessel[0]
     }
 }
@@ -258,18 +292,13 @@ impl Trace {
         Ok(self.last())
     }
 
-    /// The segment that a switch at `eta_sw` (at or after the last segment's start) to `gait`
-    /// (continuous rule) would start, without changing the trace.
-    pub fn segment_if_switched(&self, eta_sw: f64, gait: Gait) -> SimResult<Segment> {
+    /// Axis x of the segment that a switch at `eta_sw` (at or after the last segment's start) to
+    /// `target` (continuous rule) would start, without changing the trace: the `axis_x` that
+    /// `switch` would give, bit for bit.
+    pub fn axis_if_switched(&self, eta_sw: f64, target: &SeriesGait) -> SimResult<f64> {
         let last = self.last();
-        let psi = last.gait.switched_phase(eta_sw, gait, SwitchRule::Continuous)?;
-        Ok(Segment::new(eta_sw, Serpenoid::new(gait, psi), last.position(eta_sw)))
-    }
-
-    /// Axis x of the segment that a switch at `eta_sw` to `gait` (continuous rule) would start,
-    /// without changing the trace.
-    pub fn axis_if_switched(&self, eta_sw: f64, gait: Gait) -> SimResult<f64> {
-        Ok(self.segment_if_switched(eta_sw, gait)?.axis_x)
+        let gait = Serpenoid::new(target.gait, last.gait.switched_phase(eta_sw, target.gait, SwitchRule::Continuous)?);
+        Ok(last.position(eta_sw)[0] + cycle_mean_dx(&target.bessel, gait.k, gait.k * eta_sw + gait.psi))
     }
 
     /// Move the whole trace by `dx` across the course.
@@ -298,8 +327,9 @@ impl Trace {
     pub fn eta_at_y(&self, y: f64, eta_guess: f64) -> f64 {
         let mut eta = eta_guess;
         for _ in 0..8 {
-            let err = self.position(eta)[1] - y;
-            eta -= err / self.angle_derivs(eta).0.cos();
+            let (position, theta) = self.segment_at(eta).position_and_angle(eta);
+            let err = position[1] - y;
+            eta -= err / theta.cos();
             if err.abs() < 1e-10 {
                 break;
             }
