@@ -7,6 +7,7 @@ converts its dict-of-arrays info into SB3's list of dicts.
 
 from __future__ import annotations
 
+import inspect
 from typing import Any, Sequence
 
 import numpy as np
@@ -15,8 +16,16 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepRetu
 
 from snake_avoid.vector import SnakeAvoidVectorEnv
 
+
+def _env_info(is_success: bool, contact: bool, min_clearance: float, switches: int, energy: float,
+              numerical_failure: bool) -> dict[str, Any]:
+    """One sub-env's SB3 info dict (a dict display: twice as fast per env as a comprehension)."""
+    return {"is_success": is_success, "contact": contact, "min_clearance": min_clearance, "switches": switches,
+            "energy": energy, "numerical_failure": numerical_failure}
+
+
 #: Info entries copied into SB3's per-env dicts.
-INFO_KEYS = ("is_success", "contact", "min_clearance", "switches", "energy", "numerical_failure")
+INFO_KEYS = tuple(inspect.signature(_env_info).parameters)
 
 
 class NativeVecEnv(VecEnv):
@@ -49,17 +58,14 @@ class NativeVecEnv(VecEnv):
         dones = terminated | truncated
         # Columns as Python lists once, not one numpy scalar per entry and env. (The info of a
         # sub-env that ended is its final step's: final_info holds the same arrays.)
-        columns = {k: info[k].tolist() for k in INFO_KEYS}
-        infos: list[dict[str, Any]] = []
-        for i, done in enumerate(dones.tolist()):
-            d = {k: columns[k][i] for k in INFO_KEYS}
-            if done:
-                d["terminal_observation"] = info["final_obs"][i]
-                d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-                d["episode"] = {"r": float(self._episode_returns[i]), "l": int(self._episode_lengths[i])}
-                self._episode_returns[i] = 0.0
-                self._episode_lengths[i] = 0
-            infos.append(d)
+        infos: list[dict[str, Any]] = list(map(_env_info, *(info[k].tolist() for k in INFO_KEYS)))
+        for i in np.flatnonzero(dones).tolist():
+            d = infos[i]
+            d["terminal_observation"] = info["final_obs"][i]
+            d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+            d["episode"] = {"r": float(self._episode_returns[i]), "l": int(self._episode_lengths[i])}
+            self._episode_returns[i] = 0.0
+            self._episode_lengths[i] = 0
         return obs, rewards.astype(np.float32), dones, infos
 
     def close(self) -> None:

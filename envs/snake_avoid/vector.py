@@ -146,9 +146,9 @@ class SnakeAvoidVectorEnv(VectorEnv):
                 self.scenarios[i] = self._queued[i]
                 self._queue_next(i)
             if self._autoreset == "same_step":
-                info["final_obs"] = final_obs
                 # The step's info is the final step's for every sub-env: final_info holds the same arrays.
-                info["final_info"] = {k: v for k, v in info.items() if k != "final_obs"}
+                info["final_info"] = dict(info)
+                info["final_obs"] = final_obs
         return obs, rewards, terminated, truncated, info
 
     def episode_stats(self, i: int) -> dict[str, Any]:
