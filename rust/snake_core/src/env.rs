@@ -339,7 +339,7 @@ impl Env {
         self.path_rate = 0.0;
         self.done = false;
         self.sim.body_points_into(&mut self.points);
-        self.last_clearance = self.measure();
+        self.last_clearance = self.measure(CLEARANCE_HORIZON);
         self.stats = EpisodeStats { min_clearance: self.last_clearance.min, ..EpisodeStats::default() };
     }
 
@@ -365,8 +365,10 @@ impl Env {
         self.done
     }
 
-    fn measure(&self) -> Clearance {
-        clearance(&self.points, self.cfg.robot.half_width, &self.scenario, CLEARANCE_HORIZON)
+    /// The clearance of the body at `self.points`, exact up to `horizon` (at most
+    /// `CLEARANCE_HORIZON`): min(horizon, clearance) and the contact flags.
+    fn measure(&self, horizon: f64) -> Clearance {
+        clearance(&self.points, self.cfg.robot.half_width, &self.scenario, horizon)
     }
 
     /// The y the tail must pass for success: the far edge of the last obstacle.
@@ -435,12 +437,13 @@ impl Env {
                 self.path_rate = (1.0 - j0 / self.nominal.j0()).max(0.0);
             }
             // Contact is sampled twice per RK4 step: halfway (dense output) and at its end. An
-            // episode that ends at a contact counts no sample after the first one in contact.
+            // episode that ends at a contact counts no sample after the first one in contact. A
+            // sample matters only where it falls below the step's smallest clearance so far, so
+            // it is measured up to that (the bounds in `clearance` then skip more links).
             self.sim.midstep_body_points_into(&mut self.points);
-            let halfway = self.measure();
+            let halfway = self.measure(info.min_clearance);
             self.sim.body_points_into(&mut self.points);
-            let end = self.measure();
-            self.last_clearance = end;
+            let end = self.measure(info.min_clearance.min(halfway.min));
             let stop = self.cfg.terminate_on_contact;
             let samples = if stop && halfway.contact() { &[halfway][..] } else { &[halfway, end][..] };
             for c in samples {
@@ -452,6 +455,8 @@ impl Env {
                 break;
             }
         }
+        // The observation's clearance, in full, of the body where the step ended.
+        self.last_clearance = self.measure(CLEARANCE_HORIZON);
         info.contact = info.obstacle_contact || info.wall_contact;
         let progress = self.sim.head()[1] - y0;
         let work = self.sim.work()[1] - work0;
