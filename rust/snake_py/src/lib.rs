@@ -422,23 +422,34 @@ fn episode_totals(t: &EpisodeTotals) -> [(&'static str, f64); 4] {
 /// A batch step's info: a dict of arrays (one entry per env) with the keys of `info_dict`.
 fn info_columns<'py>(py: Python<'py>, infos: &[StepInfo], totals: &[EpisodeTotals]) -> PyResult<Bound<'py, PyDict>> {
     let info = PyDict::new(py);
-    for k in 0..info_fields(&StepInfo::default()).len() {
-        let name = info_fields(&infos[0])[k].0;
-        let col: Vec<f64> = infos.iter().map(|i| info_fields(i)[k].1).collect();
-        info.set_item(name, col.into_pyarray(py))?;
-    }
-    for k in 0..info_flags(&StepInfo::default()).len() {
-        let name = info_flags(&infos[0])[k].0;
-        let col: Vec<bool> = infos.iter().map(|i| info_flags(i)[k].1).collect();
-        info.set_item(name, col.into_pyarray(py))?;
-    }
+    set_columns(py, &info, infos.iter().map(info_fields))?;
+    set_columns(py, &info, infos.iter().map(info_flags))?;
     info.set_item("clearance", info.get_item("min_clearance")?)?;
-    info.set_item("switches", totals.iter().map(|t| t.switches).collect::<Vec<u64>>().into_pyarray(py))?;
-    for k in 0..episode_totals(&totals[0]).len() {
-        let col: Vec<f64> = totals.iter().map(|t| episode_totals(t)[k].1).collect();
-        info.set_item(episode_totals(&totals[0])[k].0, col.into_pyarray(py))?;
-    }
+    set_columns(py, &info, totals.iter().map(|t| [("switches", t.switches)]))?;
+    set_columns(py, &info, totals.iter().map(episode_totals))?;
     Ok(info)
+}
+
+/// Set `info[name]` to the array of every env's value of `name`, one pass over the envs' rows
+/// of (name, value) pairs (the names are the same in every row).
+fn set_columns<'py, T: numpy::Element + Copy, const K: usize>(
+    py: Python<'py>,
+    info: &Bound<'py, PyDict>,
+    rows: impl ExactSizeIterator<Item = [(&'static str, T); K]>,
+) -> PyResult<()> {
+    let n = rows.len();
+    let mut names = [""; K];
+    let mut columns: [Vec<T>; K] = std::array::from_fn(|_| Vec::with_capacity(n));
+    for row in rows {
+        for ((name, value), (slot, column)) in row.into_iter().zip(names.iter_mut().zip(&mut columns)) {
+            *slot = name;
+            column.push(value);
+        }
+    }
+    for (name, column) in names.into_iter().zip(columns) {
+        info.set_item(name, column.into_pyarray(py))?;
+    }
+    Ok(())
 }
 
 fn info_fields(i: &StepInfo) -> [(&'static str, f64); 9] {
