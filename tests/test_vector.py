@@ -14,6 +14,8 @@ from gymnasium.vector import AutoresetMode
 
 from helpers import assert_identical, env_rollout, random_actions
 from snake_avoid import InvalidParameterError
+from snake_avoid import _core
+from snake_avoid.scenarios import Scenario
 from snake_avoid.vector import SnakeAvoidVectorEnv
 
 
@@ -187,6 +189,26 @@ def test_pinned_and_masked_resets_keep_each_sub_envs_draws_in_order(pass_scenari
         record([True, True])
     assert [len(h) for h in history] == [6, 7]
     assert history == expected
+
+
+def test_core_autoreset_step_refuses_bad_arguments_unchanged(pass_scenario: dict) -> None:
+    venv = SnakeAvoidVectorEnv(num_envs=2)
+    venv.reset(seed=3)
+    core, actions = venv._core, np.zeros((2, 3))
+    before = [core.stats(i) for i in range(2)]
+    with pytest.raises(InvalidParameterError, match="mode"):
+        core.step_autoreset(actions, "later")
+    with pytest.raises(InvalidParameterError, match="max_episode_steps"):
+        core.step_autoreset(actions, "same_step", 0)
+    with pytest.raises(InvalidParameterError, match="actions.shape"):
+        core.step_autoreset(np.zeros((3, 3)), "same_step")
+    with pytest.raises(InvalidParameterError, match="i = 2"):
+        core.queue_reset(2, Scenario.from_dict(pass_scenario).core())
+    fresh = _core.BatchEnv(venv._config, [s.core() for s in venv.scenarios], 1)
+    with pytest.raises(InvalidParameterError, match="queued scenario"):  # nothing queued yet
+        fresh.step_autoreset(actions, "next_step")
+    assert [core.stats(i) for i in range(2)] == before
+    assert fresh.stats(0)["steps"] == 0
 
 
 def test_one_scenario_family_per_sub_env() -> None:

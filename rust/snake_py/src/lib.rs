@@ -768,6 +768,9 @@ impl BatchEnv {
             return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
         }
         let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
+        if max_episode_steps == Some(0) {
+            return Err(invalid("max_episode_steps", 0, "None or >= 1"));
+        }
         let mode = match mode {
             "next_step" => Autoreset::NextStep,
             "same_step" => Autoreset::SameStep,
