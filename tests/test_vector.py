@@ -114,7 +114,6 @@ def test_thread_count_does_not_change_results(make_vec: Callable[..., Any]) -> N
 
 def test_unobserved_batch_steps_give_the_same_results() -> None:
     # The planner steps its candidates without observations; nothing else may change.
-    from snake_avoid import _core
     from snake_avoid.env import CORE_DEFAULTS
     from snake_avoid.scenarios import draw_set
 
