@@ -63,6 +63,10 @@ SnakeAvoid-v0:
   # (final model; 95% / 0.81 m / 0.035 m at 2). At 50 ms steps on 300 validation scenarios
   # (hand-tuned 59.7% / 0.82 m): seeds 1, 3, 4 92.7% / 0.81 m / 0 (shipped), 90.3% / 0.88 m /
   # 0.0001 m, 92.7% / 0.77 m / 0.009 m; at 6, seeds 1, 2: 90.7% / 0.005 m, 91.7% / 0.027 m.
+  # Also on those 300 validation scenarios, seed 1, none better (2026-12-13, 23:00-23:55 UTC):
+  # training with a body 2 cm wider (half_width 0.12) 92.0% / 0.89 m; reward_clearance_weight 20
+  # 91.7% / 0.95 m; net_arch [256, 256] 90.3% / 0.75 m; n_steps 256 with batch_size 1024 90.7% /
+  # 0.80 m; the best periodic-evaluation checkpoints of the path-weight runs above, 87.0-92.0%.
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
