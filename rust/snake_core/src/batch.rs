@@ -6,7 +6,7 @@
 //! in the scenario queued for them ([`BatchEnv::queue_reset`]), in Gymnasium's two autoreset
 //! modes, all in one parallel pass.
 
-use crate::env::{Env, EpisodeStats, StepInfo, OBS_DIM};
+use crate::env::{Env, EpisodeTotals, StepInfo, OBS_DIM};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -37,29 +37,6 @@ pub enum Autoreset {
     /// In the step that ended it: the observation is the new episode's first, the final one is
     /// written aside.
     SameStep,
-}
-
-/// The episode totals a step reports, read when the step ends (before any restart).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct EpisodeTotals {
-    pub switches: u64,
-    pub energy: f64,
-    pub min_clearance: f64,
-    pub axis_offset: f64,
-    pub extra_path: f64,
-}
-
-impl EpisodeTotals {
-    pub fn of(env: &Env) -> Self {
-        let s: &EpisodeStats = env.stats();
-        Self {
-            switches: s.switches,
-            energy: s.energy,
-            min_clearance: s.min_clearance,
-            axis_offset: env.axis_offset(),
-            extra_path: s.extra_path,
-        }
-    }
 }
 
 /// One environment's result of [`BatchEnv::step_autoreset`].
@@ -227,30 +204,32 @@ impl BatchEnv {
                 allowed: "a scenario queued for every env (queue_reset)".into(),
             });
         }
+        let restart = |env: &mut Env, queued: &mut Option<(Scenario, f64)>| {
+            let (scenario, phase) = queued.take().expect("checked above");
+            env.reset(Some(scenario), phase)
+        };
         let work = |((((((env, action), queued), due), row), final_row), out): AutoresetJob| -> SimResult<()> {
             if *due {
                 // NextStep: this step only restarts the env.
-                let (scenario, phase) = queued.take().expect("checked above");
-                env.reset(Some(scenario), phase)?;
+                restart(env, queued)?;
                 *due = false;
                 env.observe(row);
                 *out = Outcome {
                     info: StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() },
                     truncated: false,
                     restarted: true,
-                    totals: EpisodeTotals::of(env),
+                    totals: env.totals(),
                 };
                 return Ok(());
             }
             let info = env.step(*action)?;
             let truncated = !info.terminated && max_episode_steps.is_some_and(|m| env.stats().steps >= m);
-            *out = Outcome { info, truncated, restarted: false, totals: EpisodeTotals::of(env) };
+            *out = Outcome { info, truncated, restarted: false, totals: env.totals() };
             let ended = info.terminated || truncated;
             match mode {
                 Autoreset::SameStep if ended => {
                     env.observe(final_row);
-                    let (scenario, phase) = queued.take().expect("checked above");
-                    env.reset(Some(scenario), phase)?;
+                    restart(env, queued)?;
                     out.restarted = true;
                 }
                 Autoreset::NextStep => *due = ended,
@@ -367,7 +346,7 @@ mod tests {
                 .expect("step");
             let info = single.step(action).expect("single step");
             assert_eq!(outcomes[0].info, info);
-            assert_eq!(outcomes[0].totals, EpisodeTotals::of(&single));
+            assert_eq!(outcomes[0].totals, single.totals());
             assert_eq!((outcomes[0].truncated, outcomes[0].restarted), (step == 3, step == 3));
         }
         single.observe(&mut expected_final);

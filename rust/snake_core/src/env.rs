@@ -12,7 +12,7 @@ use crate::geometry::{clearance, Clearance, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
 use crate::steady::SteadyGait;
-use crate::trace::{bessel_j, SeriesGait, SwitchRule};
+use crate::trace::{SeriesGait, SwitchRule};
 
 /// Clearances beyond this are reported as this, m.
 pub const CLEARANCE_HORIZON: f64 = 5.0;
@@ -283,6 +283,16 @@ pub struct EpisodeStats {
     pub error: Option<SimError>,
 }
 
+/// The episode totals a step reports, read when the step ends (before any restart).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct EpisodeTotals {
+    pub switches: u64,
+    pub energy: f64,
+    pub min_clearance: f64,
+    pub axis_offset: f64,
+    pub extra_path: f64,
+}
+
 /// One environment: a scenario and the robot in it.
 #[derive(Debug, Clone)]
 pub struct Env {
@@ -381,6 +391,18 @@ impl Env {
         self.points.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)
     }
 
+    /// The totals a step's info reports (see [`EpisodeTotals`]).
+    pub fn totals(&self) -> EpisodeTotals {
+        let s = &self.stats;
+        EpisodeTotals {
+            switches: s.switches,
+            energy: s.energy,
+            min_clearance: s.min_clearance,
+            axis_offset: self.axis_offset(),
+            extra_path: s.extra_path,
+        }
+    }
+
     /// Offset of the current trace's axis from the course line x = 0, m.
     pub fn axis_offset(&self) -> f64 {
         self.sim.trace().last().axis_x
@@ -433,7 +455,7 @@ impl Env {
             if self.sim.trace().segments().len() != segments {
                 segments = self.sim.trace().segments().len();
                 self.stats.switches += 1;
-                let j0 = bessel_j(self.sim.gait().w)[0];
+                let j0 = self.sim.trace().last().bessel_j0();
                 self.path_rate = (1.0 - j0 / self.nominal.j0()).max(0.0);
             }
             // Contact is sampled twice per RK4 step: halfway (dense output) and at its end. An

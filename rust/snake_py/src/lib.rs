@@ -8,8 +8,8 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyArithmeticError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
-use snake_core::batch::{Autoreset, BatchEnv as CoreBatch, Command, EpisodeTotals, Outcome};
-use snake_core::env::{observation_layout, Env as CoreEnv, EnvConfig, StepInfo, OBS_DIM};
+use snake_core::batch::{Autoreset, BatchEnv as CoreBatch, Command, Outcome};
+use snake_core::env::{observation_layout, Env as CoreEnv, EnvConfig, EpisodeTotals, StepInfo, OBS_DIM};
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::render::render_rgb;
 use snake_core::{
@@ -401,7 +401,7 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> PyResult<Boun
         d.set_item(k, v)?;
     }
     d.set_item("clearance", i.min_clearance)?;
-    let totals = EpisodeTotals::of(env);
+    let totals = env.totals();
     d.set_item("switches", totals.switches)?;
     for (k, v) in episode_totals(&totals) {
         d.set_item(k, v)?;
@@ -729,7 +729,7 @@ impl BatchEnv {
             Observe::Rows(rows) => batch.step_observing(&commands, rows, &mut obs, &mut infos),
         })
         .map_err(to_py)?;
-        let totals: Vec<EpisodeTotals> = self.batch.envs().iter().map(EpisodeTotals::of).collect();
+        let totals: Vec<EpisodeTotals> = self.batch.envs().iter().map(CoreEnv::totals).collect();
         let info = info_columns(py, &infos, &totals)?;
         let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
         let terminated: Vec<bool> = infos.iter().map(|i| i.terminated).collect();
