@@ -8,6 +8,10 @@ sets three things of the model, in place:
   only where the planner switched: elsewhere they have no effect);
 - the value function, by regression on the demonstrations' discounted returns, so that the
   first PPO updates see meaningful advantages.
+
+DAgger (Ross, Gordon and Bagnell, 2011) then repeats: the clone drives fresh training episodes,
+the planner labels the states it reaches with what it would do from there, and the clone is fit
+again on the demonstrations and every relabelled state so far (`train.ppo`'s `pretrain.dagger`).
 """
 
 from __future__ import annotations
@@ -48,31 +52,41 @@ def action_targets(actions: np.ndarray, balance: float) -> tuple[np.ndarray, np.
     return targets, weights
 
 
-def clone(model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0) -> dict[str, float]:
-    """Fit `model` (PPO on a VecNormalize env) to `demos`; returns the final losses."""
+def clone(model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0,
+          relabelled: Demonstrations | None = None) -> dict[str, float]:
+    """Fit `model` (PPO on a VecNormalize env) to `demos`, and to DAgger's `relabelled` states
+    if given (their actions only: their returns are the learner's, not the expert's); returns
+    the final losses. The fit starts from the model's current weights."""
     import torch
 
+    obs_np, actions = demos.obs, demos.actions
+    has_return = np.ones(len(demos), dtype=bool)
+    returns_np = demos.discounted_returns(model.gamma).astype(np.float32)
+    if relabelled is not None and len(relabelled):
+        obs_np = np.concatenate([obs_np, relabelled.obs])
+        actions = np.concatenate([actions, relabelled.actions])
+        has_return = np.concatenate([has_return, np.zeros(len(relabelled), dtype=bool)])
+        returns_np = np.concatenate([returns_np, np.zeros(len(relabelled), dtype=np.float32)])
     venv = model.get_vec_normalize_env()
     if venv is not None and venv.norm_obs:
-        venv.obs_rms.mean = demos.obs.mean(axis=0).astype(np.float64)
-        venv.obs_rms.var = demos.obs.var(axis=0).astype(np.float64)
-        venv.obs_rms.count = float(len(demos))
-        obs = venv.normalize_obs(demos.obs)
-    else:
-        obs = demos.obs
-    targets, weights = action_targets(demos.actions, config.balance)
-    returns = demos.discounted_returns(model.gamma).astype(np.float32)
+        venv.obs_rms.mean = obs_np.mean(axis=0).astype(np.float64)
+        venv.obs_rms.var = obs_np.var(axis=0).astype(np.float64)
+        venv.obs_rms.count = float(len(obs_np))
+        obs_np = venv.normalize_obs(obs_np)
+    targets, weights = action_targets(actions, config.balance)
     policy = model.policy
     policy.set_training_mode(True)
-    tensors = [torch.as_tensor(a, device=policy.device) for a in (obs.astype(np.float32), targets, weights, returns)]
+    tensors = [torch.as_tensor(a, device=policy.device)
+               for a in (obs_np.astype(np.float32), targets, weights, returns_np, has_return)]
     optimizer = torch.optim.Adam(policy.parameters(), lr=config.learning_rate)
     generator = torch.Generator().manual_seed(seed)
-    n = len(demos)
+    n = len(obs_np)
 
-    def losses(o: Any, t: Any, w: Any, r: Any) -> tuple[Any, Any, Any]:
-        """(weighted action MSE, value MSE, the action means)."""
+    def losses(o: Any, t: Any, w: Any, r: Any, m: Any) -> tuple[Any, Any, Any]:
+        """(weighted action MSE, value MSE over the rows with a return, the action means)."""
         mean = policy.get_distribution(o).distribution.mean
-        return (w * (mean - t) ** 2).sum() / w.sum(), ((policy.predict_values(o).squeeze(-1) - r) ** 2).mean(), mean
+        value_error = (policy.predict_values(o).squeeze(-1)[m] - r[m]) ** 2
+        return (w * (mean - t) ** 2).sum() / w.sum(), value_error.mean() if m.any() else value_error.sum(), mean
 
     for _ in range(config.epochs):
         for idx in torch.randperm(n, generator=generator).split(config.batch_size):

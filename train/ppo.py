@@ -231,30 +231,54 @@ def train(args: Args) -> Path:
 def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> None:
     """Clone planner demonstrations into `model` (train/bc.py): `args.demos`, or `episodes`
     collected on the training families' scenarios (seeds from the block's `seed`, disjoint from
-    the evaluation seeds), saved as run_dir/demos.npz; the fit goes to run_dir/pretrain.yml."""
+    the evaluation seeds), saved as run_dir/demos.npz. Then the block's `dagger` rounds, if any:
+    the clone drives `episodes` fresh training scenarios per round, the planner relabels every
+    `every`-th state, and the clone is fit again (saved as run_dir/relabelled.npz). The fits go to
+    run_dir/pretrain.yml."""
     from snake_avoid.baselines import Planner
     from snake_avoid.demonstrations import Demonstrations, collect
-    from snake_avoid.scenarios import draw_set
+    from snake_avoid.evaluation import PPOPolicy
 
     from train import bc
 
     block = dict(params["pretrain"])
     episodes, seed = int(block.pop("episodes")), int(block.pop("seed"))
+    dagger = dict(block.pop("dagger", None) or {})
+    config = bc.CloneConfig(**block)
     if args.demos is not None:
         demos = Demonstrations.load(args.demos)
     else:
-        families = training_families(params.get("training_families"), int(params["n_envs"])) or [args.scenario_family]
-        counts = np.bincount(np.arange(episodes) % len(families), minlength=len(families))
-        scenarios = [s for i, (family, count) in enumerate(zip(families, counts))
-                     for s in draw_set(family, int(count), seed + i)]
-        demos = collect(Planner(), scenarios, env_kwargs_of(params))
+        demos = collect(Planner(), training_scenarios(args, params, episodes, seed), env_kwargs_of(params))
         demos.save(run_dir / "demos.npz")
     kept = demos.successful()
-    losses = bc.clone(model, kept, bc.CloneConfig(**block), seed=args.seed)
-    record = {"demonstrated_episodes": len(demos.success), "successful_episodes": len(kept.success),
-              "cloned_steps": len(kept), **losses}
-    (run_dir / "pretrain.yml").write_text(yaml.safe_dump(record, sort_keys=False))
+    losses = bc.clone(model, kept, config, seed=args.seed)
+    record: dict[str, Any] = {"demonstrated_episodes": len(demos.success), "successful_episodes": len(kept.success),
+                              "cloned_steps": len(kept), **losses}
     print(f"cloned {len(kept)} steps of {len(kept.success)} successful demonstrations: {losses}", flush=True)
+    relabelled: list[Demonstrations] = []
+    for r in range(int(dagger.get("rounds", 0))):
+        scenarios = training_scenarios(args, params, int(dagger["episodes"]), int(dagger["seed"]) + 1000 * r)
+        learner = PPOPolicy(model, model.get_vec_normalize_env())
+        relabelled.append(collect(learner, scenarios, env_kwargs_of(params), expert=Planner(),
+                                  every=int(dagger["every"])))
+        aggregate = Demonstrations.concatenate(relabelled)
+        losses = bc.clone(model, kept, config, seed=args.seed, relabelled=aggregate)
+        round_record = {"learner_success": float(relabelled[-1].success.mean()), "relabelled_states": len(aggregate),
+                        **losses}
+        record[f"dagger_round_{r + 1}"] = round_record
+        print(f"DAgger round {r + 1}: {round_record}", flush=True)
+    if relabelled:
+        Demonstrations.concatenate(relabelled).save(run_dir / "relabelled.npz")
+    (run_dir / "pretrain.yml").write_text(yaml.safe_dump(record, sort_keys=False))
+
+
+def training_scenarios(args: Args, params: dict[str, Any], episodes: int, seed: int) -> list[Any]:
+    """`episodes` scenarios spread over the training families (family i draws from seed + i)."""
+    from snake_avoid.scenarios import draw_set
+
+    families = training_families(params.get("training_families"), int(params["n_envs"])) or [args.scenario_family]
+    counts = np.bincount(np.arange(episodes) % len(families), minlength=len(families))
+    return [s for i, (family, count) in enumerate(zip(families, counts)) for s in draw_set(family, int(count), seed + i)]
 
 
 def _synced_eval_callback() -> type:

@@ -136,18 +136,26 @@ class Planner:
         return a
 
     def plan(self, env: SnakeAvoidEnv) -> np.ndarray:
-        """The action sequence chosen for env's current scenario."""
+        """The action sequence chosen from env's current state (the episode start after a reset,
+        any state of an episode for relabelling), for the obstacles its tail has not passed."""
         cfg = env._config
-        scenario = env.scenario
         rng = np.random.default_rng(self.budget.seed)
         r = cfg["half_width"]
         nominal = env.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)
         # A private copy of the episode, advanced along the chosen plan; candidates branch off it.
-        here = _core.Env(cfg, *scenario.core())
+        here = env.core.copy()
+        # Mid-episode, the gait may not be the nominal one: "return to it now" is a candidate too.
+        off_nominal = not np.allclose(here.gait[:2], (cfg["nominal_w"], cfg["nominal_L"]))
+        tail_y = here.body_points[:, 1].min()
+        ahead = sorted((o for o in env.scenario.obstacles if o.y + o.half_extents()[1] + r > tail_y), key=lambda o: o.y)
+        if off_nominal and not ahead:
+            return nominal[None].copy()
         plan: list[np.ndarray] = []
-        for o in sorted(scenario.obstacles, key=lambda o: o.y):
+        for o in ahead:
             finish = o.y + o.half_extents()[1] + r
             params = self._random_params(rng, self.budget.random)
+            if off_nominal and not plan:
+                params = np.vstack([params, (0, 0, self.budget.max_hold, nominal[0], nominal[1])])
             scores, schedules, ends = self._evaluate(here, params, nominal, finish)
             best = np.argsort(-scores)[: self.budget.keep]
             refined = np.concatenate([self._perturb(rng, params[b], self.budget.refine // self.budget.keep) for b in best])

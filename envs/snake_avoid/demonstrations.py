@@ -5,11 +5,15 @@ cloning or offline RL.
     demos.save("demos.npz"); Demonstrations.load("demos.npz")
 
 Every step is a row: the observation the policy saw, the action it took, the reward of the env
-(with `env_kwargs`' weights), and the episode it belongs to.
+(with `env_kwargs`' weights), and the episode it belongs to. For DAgger, `collect` can instead
+record what an expert would do in the states a learner reaches:
+
+    relabelled = collect(learner, scenarios, env_kwargs, expert=Planner(), every=2)
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Sequence
@@ -17,6 +21,7 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 
+from snake_avoid.baselines import NO_SWITCH
 from snake_avoid.scenarios import Scenario
 
 
@@ -49,6 +54,15 @@ class Demonstrations:
         return Demonstrations(self.obs[keep], self.actions[keep], self.rewards[keep], ids[self.episode[keep]],
                               self.success[self.success])
 
+    @staticmethod
+    def concatenate(parts: Sequence["Demonstrations"]) -> "Demonstrations":
+        """The parts one after another (episodes renumbered)."""
+        offsets = np.cumsum([0] + [len(p.success) for p in parts[:-1]])
+        return Demonstrations(np.concatenate([p.obs for p in parts]), np.concatenate([p.actions for p in parts]),
+                              np.concatenate([p.rewards for p in parts]),
+                              np.concatenate([p.episode + o for p, o in zip(parts, offsets)]),
+                              np.concatenate([p.success for p in parts]))
+
     def save(self, path: str | Path) -> None:
         np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in fields(self)})
 
@@ -58,20 +72,31 @@ class Demonstrations:
             return Demonstrations(**{f.name: data[f.name] for f in fields(Demonstrations)})
 
 
-def collect(policy: Any, scenarios: Sequence[Scenario], env_kwargs: dict[str, Any] | None = None) -> Demonstrations:
-    """Run `policy` (reset(env) / act(obs)) on every scenario and record its steps."""
+def collect(policy: Any, scenarios: Sequence[Scenario], env_kwargs: dict[str, Any] | None = None,
+            expert: Any = None, every: int = 1) -> Demonstrations:
+    """Run `policy` (reset(env) / act(obs)) on every scenario and record its steps.
+
+    With an `expert` (a Planner: `plan(env)` from any state), DAgger's relabelling (Ross et al.,
+    2011): `policy` still drives, but every `every`-th step is recorded with the action the expert
+    would take from that state, so that a clone learns to recover from its own mistakes. The
+    rewards are then those of the policy's steps, and the rows skip the steps in between."""
+    if every < 1:
+        raise ValueError(f"invalid every = {every}: allowed >= 1")
     env = gym.make("SnakeAvoid-v0", **(env_kwargs or {}))
     obs_rows, action_rows, rewards, episode, success = [], [], [], [], []
     for i, scenario in enumerate(scenarios):
         obs, _ = env.reset(options={"scenario": scenario.to_dict()})
         policy.reset(env.unwrapped)
-        while True:
+        for t in itertools.count():
             action = np.asarray(policy.act(obs), dtype=np.float32)
-            obs_rows.append(obs)
-            action_rows.append(action)
+            record = t % every == 0
+            if record:
+                obs_rows.append(obs)
+                action_rows.append(action if expert is None else expert_action(expert, env.unwrapped))
             obs, reward, terminated, truncated, info = env.step(action)
-            rewards.append(float(reward))
-            episode.append(i)
+            if record:
+                rewards.append(float(reward))
+                episode.append(i)
             if terminated or truncated:
                 break
         success.append(bool(info["is_success"]))
@@ -81,4 +106,10 @@ def collect(policy: Any, scenarios: Sequence[Scenario], env_kwargs: dict[str, An
                           np.array(episode, dtype=np.int64), np.array(success, dtype=bool))
 
 
-__all__ = ["Demonstrations", "collect"]
+def expert_action(expert: Any, env: Any) -> np.ndarray:
+    """The first action of the expert's plan from env's current state (no switch if it has none)."""
+    plan = expert.plan(env)
+    return plan[0] if len(plan) else NO_SWITCH
+
+
+__all__ = ["Demonstrations", "collect", "expert_action"]

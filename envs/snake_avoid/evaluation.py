@@ -34,9 +34,16 @@ DEFAULT_SEED = 20261213
 
 
 class PPOPolicy:
-    """A stable-baselines3 PPO model with its observation normalisation, acting deterministically."""
+    """A stable-baselines3 PPO model with its observation normalisation (a VecNormalize), acting
+    deterministically."""
 
-    def __init__(self, path: Path, name: str = "ppo") -> None:
+    def __init__(self, model: Any, normalizer: Any, name: str = "ppo") -> None:
+        self.model, self.normalizer, self.name = model, normalizer, name
+
+    @staticmethod
+    def load(path: Path, name: str = "ppo") -> "PPOPolicy":
+        """From a model.zip with vecnormalize.pkl beside it (or one folder up), or a run folder
+        (its best model if there is one)."""
         from stable_baselines3 import PPO
 
         path = Path(path)
@@ -45,13 +52,12 @@ class PPOPolicy:
             best = path / "best" / "best_model.zip"
             path = best if best.exists() else path / "model.zip"
             folder = path.parent
-        self.model = PPO.load(path, device="cpu")
         stats = folder / "vecnormalize.pkl"
         if not stats.exists():
             stats = folder.parent / "vecnormalize.pkl"
         with open(stats, "rb") as f:
-            self.normalizer = pickle.load(f)
-        self.name = name
+            normalizer = pickle.load(f)
+        return PPOPolicy(PPO.load(path, device="cpu"), normalizer, name)
 
     def reset(self, env: SnakeAvoidEnv) -> None:
         pass
@@ -63,9 +69,9 @@ class PPOPolicy:
 
 def make_policy(spec: str) -> Any:
     if spec == "ppo":
-        return PPOPolicy(SHIPPED_POLICY, "ppo")
+        return PPOPolicy.load(SHIPPED_POLICY, "ppo")
     if spec.startswith("ppo:"):
-        return PPOPolicy(Path(spec[4:]), spec)
+        return PPOPolicy.load(Path(spec[4:]), spec)
     return baselines.make(spec)
 
 

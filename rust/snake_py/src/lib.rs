@@ -577,6 +577,13 @@ impl Env {
         points_array(py, self.env.body_points())
     }
 
+    /// A copy of this environment in its current state (also `copy.copy(env)`).
+    fn copy(&self) -> Self {
+        Self { env: self.env.clone() }
+    }
+    fn __copy__(&self) -> Self {
+        self.copy()
+    }
     /// A batch of `k` copies of this environment in its current state (for planning by
     /// simulation from here).
     fn clone_batch(&self, k: usize, num_threads: usize) -> PyResult<BatchEnv> {
