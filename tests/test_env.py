@@ -267,6 +267,20 @@ def test_pickle_right_after_reset(env: gym.Env) -> None:
         assert_identical(list(env.step(a)), list(clone.step(a)))
 
 
+def test_core_copy_is_bit_identical_and_independent(env: gym.Env) -> None:
+    env.reset(seed=12)
+    core = env.unwrapped.core
+    for a in random_actions(4, 5):
+        core.step(tuple(float(x) for x in a))
+    copy, eta = core.copy(), core.eta
+    assert type(copy) is type(core)
+    for a in random_actions(5, 8):
+        a = tuple(float(x) for x in a)
+        assert_identical(list(copy.step(a)), list(core.step(a)))
+    copy.step((0.0, 0.0, -1.0))
+    assert core.eta != copy.eta and core.eta > eta  # stepping the copy leaves the original alone
+
+
 # ----------------------------------------------------------------------------- pinned scenarios
 
 

@@ -31,7 +31,8 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     runs = tmp_path_factory.mktemp("runs")
     run("-m", "train.ppo", "--total-timesteps", "256", "--n-envs", "2", "--eval-freq", "128",
         "--eval-episodes", "2", "--runs-dir", str(runs), "--no-progress-bar", "--exp-name", "smoke",
-        "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1", "pretrain.episodes=2", "pretrain.epochs=1")
+        "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1", "pretrain.episodes=2", "pretrain.epochs=1",
+        "pretrain.dagger.rounds=1", "pretrain.dagger.episodes=2", "pretrain.dagger.every=8")
     (folder,) = runs.iterdir()
     return folder
 
@@ -39,7 +40,7 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     assert trained_run.name.startswith("SnakeAvoid-v0__smoke__1__")
     for name in ("config.yml", "model.zip", "vecnormalize.pkl", "timing.yml", "evaluations.npz", "best/best_model.zip",
-                 "demos.npz", "pretrain.yml"):
+                 "demos.npz", "pretrain.yml", "relabelled.npz"):
         assert (trained_run / name).exists(), name
     assert any((trained_run / "tb").rglob("events.out.tfevents.*"))
     config = yaml.safe_load((trained_run / "config.yml").read_text())
@@ -47,6 +48,8 @@ def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     timing = yaml.safe_load((trained_run / "timing.yml").read_text())
     assert timing["timesteps"] >= 256 and 0 < timing["pretrain_seconds"] < timing["wall_seconds"]
     assert config["hyperparams"]["pretrain"]["episodes"] == 2
+    fits = yaml.safe_load((trained_run / "pretrain.yml").read_text())
+    assert fits["dagger_round_1"]["relabelled_states"] == len(np.load(trained_run / "relabelled.npz")["actions"]) > 0
     assert list(np.load(trained_run / "evaluations.npz")["timesteps"][:2]) == [0, 128]  # the clone, then PPO
 
 

@@ -56,14 +56,14 @@ SnakeAvoid-v0:
     learning_rate: 1.0e-3
     balance: 1.0
     log_std: -1.0
-    # DAgger rounds after the clone (train/bc.py): the clone drives `episodes` training scenarios
-    # (seeds seed + 1000 r + i), the planner relabels every `every`-th state it reaches (~0.09 s
-    # per state), and the clone is fit again on everything. null: none.
-    dagger:
-      rounds: 2
-      episodes: 80
-      every: 2
-      seed: 778000
+    # Demonstrations with DART noise: per step, probability of a random action, after which the
+    # planner replans (snake_avoid.demonstrations.collect). 0: none.
+    perturb: 0.05
+    # DAgger rounds after the clone (train/bc.py), e.g. {rounds: 2, episodes: 80, every: 2,
+    # seed: 778000}: the clone drives `episodes` training scenarios (seeds seed + 1000 r + i), the
+    # planner relabels every `every`-th state it reaches (~0.09 s per state), and the clone is fit
+    # again on everything. null: none.
+    dagger: null
   # Extra path (trace length beyond the nominal gait's for the same progress) at 20 per metre
   # instead of the env's 2: at 2 the policy raised the amplitude above nominal in 9 of 100
   # held-out episodes (0.038 m per episode on average; the hand-tuned rule, which only flattens,

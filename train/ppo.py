@@ -231,7 +231,8 @@ def train(args: Args) -> Path:
 def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> None:
     """Clone planner demonstrations into `model` (train/bc.py): `args.demos`, or `episodes`
     collected on the training families' scenarios (seeds from the block's `seed`, disjoint from
-    the evaluation seeds), saved as run_dir/demos.npz. Then the block's `dagger` rounds, if any:
+    the evaluation seeds), with the block's `perturb` noise (DART), saved as run_dir/demos.npz.
+    Then the block's `dagger` rounds, if any:
     the clone drives `episodes` fresh training scenarios per round, the planner relabels every
     `every`-th state, and the clone is fit again (saved as run_dir/relabelled.npz). The fits go to
     run_dir/pretrain.yml."""
@@ -243,12 +244,14 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
 
     block = dict(params["pretrain"])
     episodes, seed = int(block.pop("episodes")), int(block.pop("seed"))
+    perturb = float(block.pop("perturb", 0.0) or 0.0)
     dagger = dict(block.pop("dagger", None) or {})
     config = bc.CloneConfig(**block)
     if args.demos is not None:
         demos = Demonstrations.load(args.demos)
     else:
-        demos = collect(Planner(), training_scenarios(args, params, episodes, seed), env_kwargs_of(params))
+        demos = collect(Planner(), training_scenarios(args, params, episodes, seed), env_kwargs_of(params),
+                        perturb=perturb, seed=seed)
         demos.save(run_dir / "demos.npz")
     kept = demos.successful()
     losses = bc.clone(model, kept, config, seed=args.seed)

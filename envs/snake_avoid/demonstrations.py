@@ -73,32 +73,45 @@ class Demonstrations:
 
 
 def collect(policy: Any, scenarios: Sequence[Scenario], env_kwargs: dict[str, Any] | None = None,
-            expert: Any = None, every: int = 1) -> Demonstrations:
+            expert: Any = None, every: int = 1, perturb: float = 0.0, seed: int = 0) -> Demonstrations:
     """Run `policy` (reset(env) / act(obs)) on every scenario and record its steps.
 
-    With an `expert` (a Planner: `plan(env)` from any state), DAgger's relabelling (Ross et al.,
-    2011): `policy` still drives, but every `every`-th step is recorded with the action the expert
-    would take from that state, so that a clone learns to recover from its own mistakes. The
-    rewards are then those of the policy's steps, and the rows skip the steps in between."""
+    - `perturb` > 0, DART-style noise (Laskey et al., 2017): with that probability per step a
+      uniformly random action is executed instead of the policy's, which is still the one
+      recorded, and the policy is reset in the state reached (a Planner replans from there). The
+      demonstrations then show how the planner recovers, with the labels of plans it carried out.
+      Episode i draws its noise from (seed, i).
+    - With an `expert` (a Planner: `plan(env)` from any state), DAgger's relabelling (Ross et al.,
+      2011): `policy` still drives, but every `every`-th step is recorded with the action the
+      expert would take from that state. The rows then skip the steps in between.
+
+    The rewards are those of the steps executed."""
     if every < 1:
         raise ValueError(f"invalid every = {every}: allowed >= 1")
+    if not 0.0 <= perturb <= 1.0:
+        raise ValueError(f"invalid perturb = {perturb}: allowed [0, 1]")
     env = gym.make("SnakeAvoid-v0", **(env_kwargs or {}))
     obs_rows, action_rows, rewards, episode, success = [], [], [], [], []
     for i, scenario in enumerate(scenarios):
+        rng = np.random.default_rng((seed, i))
         obs, _ = env.reset(options={"scenario": scenario.to_dict()})
         policy.reset(env.unwrapped)
         for t in itertools.count():
             action = np.asarray(policy.act(obs), dtype=np.float32)
+            perturbed = perturb > 0 and rng.random() < perturb
             record = t % every == 0
             if record:
                 obs_rows.append(obs)
                 action_rows.append(action if expert is None else expert_action(expert, env.unwrapped))
-            obs, reward, terminated, truncated, info = env.step(action)
+            executed = rng.uniform(-1, 1, 3).astype(np.float32) if perturbed else action
+            obs, reward, terminated, truncated, info = env.step(executed)
             if record:
                 rewards.append(float(reward))
                 episode.append(i)
             if terminated or truncated:
                 break
+            if perturbed:
+                policy.reset(env.unwrapped)
         success.append(bool(info["is_success"]))
     env.close()
     return Demonstrations(np.array(obs_rows, dtype=np.float32).reshape(-1, env.observation_space.shape[0]),
