@@ -58,6 +58,20 @@ def test_relabelling_records_the_experts_action_in_the_learners_states() -> None
         collect(NoSwitch(), scenarios, expert=Planner(SMALL), every=0)
 
 
+def test_perturbed_demonstrations_show_the_planner_recovering() -> None:
+    scenarios = draw_set("mixed", 6, 44)
+    clean = collect(Planner(SMALL), scenarios)
+    noisy = collect(Planner(SMALL), scenarios, perturb=0.2, seed=3)
+    again = collect(Planner(SMALL), scenarios, perturb=0.2, seed=3)
+    for name in ("obs", "actions", "rewards", "episode", "success"):
+        np.testing.assert_array_equal(getattr(noisy, name), getattr(again, name))
+    # Random actions moved the episodes off the planner's own path, and it still passes most.
+    assert not np.array_equal(noisy.obs[:len(clean)], clean.obs[:len(noisy)])
+    assert noisy.success.mean() >= 0.5
+    with pytest.raises(ValueError, match="perturb"):
+        collect(Planner(SMALL), scenarios, perturb=1.5)
+
+
 def test_planner_replans_from_the_middle_of_its_own_episode(demos: Demonstrations) -> None:
     """Half-way through a demonstration that passed, a fresh plan from that state passes too, and
     leaves out the obstacles the tail has passed."""

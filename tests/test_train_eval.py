@@ -32,7 +32,7 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run("-m", "train.ppo", "--total-timesteps", "256", "--n-envs", "2", "--eval-freq", "128",
         "--eval-episodes", "2", "--runs-dir", str(runs), "--no-progress-bar", "--exp-name", "smoke",
         "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1", "pretrain.episodes=2", "pretrain.epochs=1",
-        "pretrain.dagger.rounds=1", "pretrain.dagger.episodes=2", "pretrain.dagger.every=8")
+        "pretrain.dagger={rounds: 1, episodes: 2, every: 8, seed: 778000}")
     (folder,) = runs.iterdir()
     return folder
 
