@@ -55,14 +55,25 @@ SnakeAvoid-v0:
     batch_size: 256
     learning_rate: 1.0e-3
     balance: 1.0
+    # -1.5 (less exploration noise around the clone): 87.3% / 0.79 m / 0.003 m on validation
+    # (300 scenarios; our run of 2026-12-14), against the shipped 92.7% / 0.81 m / 0 at -1.0.
     log_std: -1.0
-    # Demonstrations with DART noise: per step, probability of a random action, after which the
-    # planner replans (snake_avoid.demonstrations.collect). 0: none.
-    perturb: 0.05
+    # Demonstrations with DART noise (Laskey et al., 2017): per step, the probability of a random
+    # action, after which the planner replans (snake_avoid.demonstrations.collect). 0: none.
+    # Source: our runs of 2026-12-14, validation as above: 0.05: 90.3% / 0.74 m / 0.0002 m (the
+    # clone 67.5% at 0 steps, against 78%); 0.1: 92.0% / 0.81 m / 0.0004 m (72.5%); pretraining
+    # took 473 s and 727 s (beside another run) instead of 290 s.
+    perturb: 0.0
     # DAgger rounds after the clone (train/bc.py), e.g. {rounds: 2, episodes: 80, every: 2,
     # seed: 778000}: the clone drives `episodes` training scenarios (seeds seed + 1000 r + i), the
     # planner relabels every `every`-th state it reaches (~0.09 s per state), and the clone is fit
-    # again on everything. null: none.
+    # again on everything. null: none. Source: our run of 2026-12-14 (validation set as above),
+    # {rounds: 2, episodes: 80, every: 2} (3,159 relabelled states): it made the clone worse (the
+    # clone passed 64% of the first round's training episodes, 51% of the second's; periodic
+    # evaluation 73% at 0 steps against 78%) and the final model too: 89.0% / 0.75 m / 0.001 m
+    # against the shipped 92.7% / 0.81 m / 0, with 695 s of pretraining instead of 290. The
+    # planner's independent searches from consecutive states disagree on when to switch (16% of
+    # the relabelled states say "switch now", 5% of a demonstration's), so the labels conflict.
     dagger: null
   # Extra path (trace length beyond the nominal gait's for the same progress) at 20 per metre
   # instead of the env's 2: at 2 the policy raised the amplitude above nominal in 9 of 100
