@@ -86,6 +86,9 @@ SnakeAvoid-v0:
   # training with a body 2 cm wider (half_width 0.12) 92.0% / 0.89 m; reward_clearance_weight 20
   # 91.7% / 0.95 m; net_arch [256, 256] 90.3% / 0.75 m; n_steps 256 with batch_size 1024 90.7% /
   # 0.80 m; the best periodic-evaluation checkpoints of the path-weight runs above, 87.0-92.0%.
+  # Twice as long (--total-timesteps 6000000, 21.8 min alone; 2026-12-14): 94.7% / 0.90 m /
+  # 0.0008 m, the best success so far but a larger peak detour than the hand-tuned rule's; with
+  # reward_axis_weight 0.4 as well (23.9 min): 92.0% / 0.86 m / 0.007 m.
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
