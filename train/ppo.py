@@ -232,10 +232,9 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     """Clone planner demonstrations into `model` (train/bc.py): `args.demos`, or `episodes`
     collected on the training families' scenarios (seeds from the block's `seed`, disjoint from
     the evaluation seeds), with the block's `perturb` noise (DART), saved as run_dir/demos.npz.
-    Then the block's `dagger` rounds, if any:
-    the clone drives `episodes` fresh training scenarios per round, the planner relabels every
-    `every`-th state, and the clone is fit again (saved as run_dir/relabelled.npz). The fits go to
-    run_dir/pretrain.yml."""
+    Then the block's `dagger` rounds, if any: the clone drives `episodes` fresh training scenarios
+    per round, the planner relabels every `every`-th state, and the clone is fit again (the
+    relabelled states saved as run_dir/relabelled.npz). The fits go to run_dir/pretrain.yml."""
     from snake_avoid.baselines import Planner
     from snake_avoid.demonstrations import Demonstrations, collect
     from snake_avoid.evaluation import PPOPolicy
@@ -259,6 +258,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
                               "cloned_steps": len(kept), **losses}
     print(f"cloned {len(kept)} steps of {len(kept.success)} successful demonstrations: {losses}", flush=True)
     relabelled: list[Demonstrations] = []
+    aggregate = None
     for r in range(int(dagger.get("rounds", 0))):
         scenarios = training_scenarios(args, params, int(dagger["episodes"]), int(dagger["seed"]) + 1000 * r)
         learner = PPOPolicy(model, model.get_vec_normalize_env())
@@ -270,13 +270,13 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
                         **losses}
         record[f"dagger_round_{r + 1}"] = round_record
         print(f"DAgger round {r + 1}: {round_record}", flush=True)
-    if relabelled:
-        Demonstrations.concatenate(relabelled).save(run_dir / "relabelled.npz")
+    if aggregate is not None:
+        aggregate.save(run_dir / "relabelled.npz")
     (run_dir / "pretrain.yml").write_text(yaml.safe_dump(record, sort_keys=False))
 
 
 def training_scenarios(args: Args, params: dict[str, Any], episodes: int, seed: int) -> list[Any]:
-    """`episodes` scenarios spread over the training families (family i draws from seed + i)."""
+    """`episodes` scenarios spread over the training envs' families (env i's draw from seed + i)."""
     from snake_avoid.scenarios import draw_set
 
     families = training_families(params.get("training_families"), int(params["n_envs"])) or [args.scenario_family]
