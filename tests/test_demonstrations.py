@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -129,16 +130,23 @@ def test_action_targets_mask_unused_entries_and_balance_switches() -> None:
     assert action_targets(actions, balance=0.0)[1][:, 2].tolist() == [1, 1, 1, 1, 1]
 
 
-def test_cloning_fits_the_demonstrated_actions_and_returns(demos: Demonstrations) -> None:
+def fresh_model() -> Any:
+    """An untrained PPO model on 2 native envs of one family, with the default hyperparameters."""
     import torch
 
-    from train import bc, ppo
+    from train import ppo
 
     torch.manual_seed(0)
     args = ppo.parse_args(["--n-envs", "2"])
     params = ppo.load_hyperparams(args)
     params["training_families"] = None
-    model = ppo.build_model(args, params)
+    return ppo.build_model(args, params)
+
+
+def test_cloning_fits_the_demonstrated_actions_and_returns(demos: Demonstrations) -> None:
+    from train import bc
+
+    model = fresh_model()
     config = bc.CloneConfig(epochs=60, batch_size=64, log_std=-1.3)
     untrained = bc.clone(model, demos, bc.CloneConfig(epochs=0))
     fitted = bc.clone(model, demos, config)
@@ -153,13 +161,9 @@ def test_cloning_fits_the_demonstrated_actions_and_returns(demos: Demonstrations
 def test_cloning_with_relabelled_states_fits_their_actions_but_not_their_returns(demos: Demonstrations) -> None:
     import torch
 
-    from train import bc, ppo
+    from train import bc
 
-    torch.manual_seed(0)
-    args = ppo.parse_args(["--n-envs", "2"])
-    params = ppo.load_hyperparams(args)
-    params["training_families"] = None
-    model = ppo.build_model(args, params)
+    model = fresh_model()
     # States the demonstrations never show, labelled "switch to the flattest gait now": the clone
     # must follow the labels, and its value fit must be over the demonstrations' returns alone.
     rng = np.random.default_rng(0)
