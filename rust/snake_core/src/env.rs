@@ -8,6 +8,7 @@
 //! documented once here and re-exported to Python (`obs_names`, `OBS_*`).
 
 use crate::error::{check_range, SimError, SimResult};
+use crate::fastmath;
 use crate::geometry::{clearance, Clearance, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
@@ -377,6 +378,7 @@ impl Env {
 
     /// The clearance of the body at `self.points`, exact up to `horizon` (at most
     /// `CLEARANCE_HORIZON`): min(horizon, clearance) and the contact flags.
+    #[inline(always)] // into the step's AVX2 build
     fn measure(&self, horizon: f64) -> Clearance {
         clearance(&self.points, self.cfg.robot.half_width, &self.scenario, horizon)
     }
@@ -409,7 +411,29 @@ impl Env {
     }
 
     /// One decision: apply `action`, then integrate `decision_steps` RK4 steps.
+    ///
+    /// On CPUs with AVX2 and FMA it runs compiled for them, with the contact checks inlined:
+    /// wider vectors, bit for bit the same results (Rust never fuses a * b + c on its own; the
+    /// integrator's own fused build is chosen inside `Simulator::step` either way).
     pub fn step(&mut self, action: [f64; 3]) -> SimResult<StepInfo> {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if fastmath::has_avx2_fma() {
+                // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+                return unsafe { self.step_avx2_fma(action) };
+            }
+        }
+        self.step_body(action)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn step_avx2_fma(&mut self, action: [f64; 3]) -> SimResult<StepInfo> {
+        self.step_body(action)
+    }
+
+    #[inline(always)]
+    fn step_body(&mut self, action: [f64; 3]) -> SimResult<StepInfo> {
         if action.iter().any(|a| !a.is_finite()) {
             return Err(SimError::InvalidParam {
                 name: "action",
@@ -577,4 +601,50 @@ fn start(steady: &SteadyGait, cfg: &EnvConfig, phase: f64) -> SimResult<Simulato
     let mut sim = Simulator::in_steady_gait(steady, cfg.ctrl, cfg.integ, phase, [0.0, 0.0])?;
     sim.shift_x(-sim.trace().last().axis_x);
     Ok(sim)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::Obstacle;
+
+    /// The AVX2 build of the step gives the portable build's results bit for bit, through
+    /// switches, a corridor wall and a contact (without termination, so the episode goes on).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn avx2_step_is_bit_identical_to_the_portable_step() {
+        if !fastmath::has_avx2_fma() {
+            return;
+        }
+        let cfg = EnvConfig { terminate_on_contact: false, ..EnvConfig::default() };
+        let obstacles = vec![
+            Obstacle { center: [0.3, 6.0], shape: Shape::Rect { width: 0.6, depth: 0.8 } },
+            Obstacle { center: [-0.5, 11.0], shape: Shape::Circle { radius: 0.4 } },
+        ];
+        let scenario = Scenario::new(Some(3.4), obstacles).unwrap();
+        let mut portable = Env::new(cfg, scenario, 0.7).unwrap();
+        let mut fast = portable.clone();
+        let (mut contacts, mut switches) = (0, 0);
+        for k in 0..60 {
+            // Alternate a flattened, a widened and the nominal gait every few steps.
+            let action = match k % 9 {
+                0 => [-0.6, 0.3, 0.5],
+                3 => [0.8, -0.4, 0.2],
+                6 => [0.0, 0.0, 0.9],
+                _ => [0.0, 0.0, -1.0],
+            };
+            let a = portable.step_body(action).unwrap();
+            // SAFETY: the CPU supports AVX2 and FMA, checked above.
+            let b = unsafe { fast.step_avx2_fma(action) }.unwrap();
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "step {k}");
+            let bits = |e: &Env| e.sim().state().iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&portable), bits(&fast), "state after step {k}");
+            contacts += a.contact as usize;
+            switches += a.switch_requested as usize;
+        }
+        assert!(
+            contacts > 0 && switches > 0,
+            "the course must exercise contacts ({contacts}) and switches ({switches})"
+        );
+    }
 }

@@ -22,6 +22,20 @@
 // fdlibm's constants are kept digit for digit.
 #![allow(clippy::excessive_precision)]
 
+/// True if this CPU runs the builds compiled for AVX2 and FMA (the integrator's fused build, and
+/// the env step's wider vectors). Cached by std after the first call: one load and a test.
+#[inline(always)]
+pub fn has_avx2_fma() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
 /// |x| below which the fast path is used (k = round(2x / pi) < 2^20 keeps k * PIO2_1 exact).
 pub const FAST_RANGE: f64 = 1_048_576.0;
 

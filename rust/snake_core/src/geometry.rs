@@ -210,6 +210,7 @@ const BOX_GAP_SLACK: f64 = 1e-12;
 
 /// Clearance of the capsule chain through `points` (link i spans points i, i+1) of radius `r`,
 /// looking no farther than `horizon` metres (larger gaps are reported as `horizon`).
+#[inline(always)] // into the env step's AVX2 build
 pub fn clearance(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizon: f64) -> Clearance {
     let (lo, hi) = bounding_box(points);
     let mut out = Clearance { min: horizon, obstacle_contact: false, wall_contact: false };

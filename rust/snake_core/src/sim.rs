@@ -143,6 +143,7 @@ impl Rk4 {
     /// The state at t + theta h of the last step from (t, y) with step h, 0 <= theta <= 1, by
     /// RK4's continuous extension of order 3 (Hairer, Norsett & Wanner, Solving ODEs I, II.6):
     /// y + h (b1 k1 + b2 (k2 + k3) + b4 k4), exact at theta = 0 and 1.
+    #[inline(always)] // into the env step's AVX2 build
     fn dense_into(&self, y: &[f64], h: f64, theta: f64, out: &mut [f64]) {
         let (t2, t3) = (theta * theta, theta * theta * theta);
         let b1 = theta - 1.5 * t2 + t3 * (2.0 / 3.0);
@@ -182,7 +183,7 @@ impl Rk4 {
     ) -> SimResult<()> {
         #[cfg(target_arch = "x86_64")]
         {
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            if fastmath::has_avx2_fma() {
                 // SAFETY: the CPU supports AVX2 and FMA, checked just above.
                 return unsafe { self.step_avx2_fma(model, gait, s, t, y, h, out) };
             }
@@ -285,6 +286,7 @@ impl Rk4 {
 }
 
 /// The n + 1 link end points of `state`, head tip first (half link length `l`).
+#[inline(always)] // into the env step's AVX2 build
 fn body_points_of(state: &[f64], l: f64, out: &mut [[f64; 2]]) {
     /// Angles per vectorized sine-cosine call (stack buffers: no allocation).
     const CHUNK: usize = 16;
@@ -588,12 +590,14 @@ impl Simulator {
     }
 
     /// The n + 1 end points of the links, head tip first: link i spans points i and i + 1.
+    #[inline(always)] // into the env step's AVX2 build
     pub fn body_points_into(&self, out: &mut [[f64; 2]]) {
         body_points_of(&self.state, self.model.robot.l, out);
     }
 
     /// The body points halfway through the last step (RK4's dense output), for contact checks
     /// between the steps' ends.
+    #[inline(always)] // into the env step's AVX2 build
     pub fn midstep_body_points_into(&mut self, out: &mut [[f64; 2]]) {
         if self.mid_from_dense {
             self.rk.dense_into(&self.next, self.dt, 0.5, &mut self.mid);
@@ -685,7 +689,7 @@ mod tests {
                 let r = if fused {
                     #[cfg(target_arch = "x86_64")]
                     {
-                        if !(std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")) {
+                        if !fastmath::has_avx2_fma() {
                             return None;
                         }
                         // SAFETY: AVX2 and FMA are available, checked above.
