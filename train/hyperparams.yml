@@ -88,7 +88,10 @@ SnakeAvoid-v0:
   # 0.80 m; the best periodic-evaluation checkpoints of the path-weight runs above, 87.0-92.0%.
   # Twice as long (--total-timesteps 6000000, 21.8 min alone; 2026-12-14): 94.7% / 0.90 m /
   # 0.0008 m, the best success so far but a larger peak detour than the hand-tuned rule's; with
-  # reward_axis_weight 0.4 as well (23.9 min): 92.0% / 0.86 m / 0.007 m.
+  # reward_axis_weight 0.4 as well (23.9 min): 92.0% / 0.86 m / 0.007 m. 6M steps, seed 2:
+  # 91.7% / 0.95 m / 0.0018 m. 6M steps with reward_axis_peak_weight 1.0, seeds 1 and 2: 92.3% /
+  # 0.79 m / 0.0005 m and 92.3% / 0.73 m / 0.0037 m; the same with n_epochs 5, seed 1: 89.3% /
+  # 0.67 m / 0 (26.2 min beside another run; the 10-epoch seed 2 beside it took 31.5 min).
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
