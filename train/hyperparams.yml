@@ -7,7 +7,10 @@ SnakeAvoid-v0:
   n_envs: 16
   n_steps: 128
   batch_size: 512
-  n_epochs: 10
+  # 5 rather than the Zoo's 10: PPO's updates are most of the training time here, and at 5
+  # epochs 8M steps take 21.6 min alone, against ~19 min for 6M steps at 10 (our runs of
+  # 2026-12-14: 8M steps at 5 epochs shipped, 93.7% on validation; 6M at 5 epochs 89.3%).
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
   # Linear decay to 0 (Zoo notation). 1e-4 rather than the Zoo's 3e-4: PPO fine-tunes a cloned
@@ -96,3 +99,7 @@ SnakeAvoid-v0:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
     reward_path_weight: 20.0
+    # The peak detour: 1 per metre by which the episode's largest |axis offset| grows (4 slowed
+    # learning, see above). With it the largest axis offset stayed below the hand-tuned rule's
+    # in all four runs of 2026-12-14 (0.67-0.79 m against 0.82 m on validation).
+    reward_axis_peak_weight: 1.0

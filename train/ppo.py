@@ -32,7 +32,7 @@ class Args:
     """Name of the experiment, part of the run folder's name."""
     seed: int = 1
     """Seed of PPO, of the training envs (seed .. seed + n_envs - 1) and of the evaluation envs."""
-    total_timesteps: int = 3_000_000
+    total_timesteps: int = 8_000_000
     """Environment steps to train for."""
     scenario_family: str = "mixed"
     """Scenario family to train on (see snake_avoid.scenarios)."""

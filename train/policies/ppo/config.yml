@@ -1,8 +1,8 @@
 args:
   env_id: SnakeAvoid-v0
-  exp_name: ship
+  exp_name: peak1_ep5_8m
   seed: 1
-  total_timesteps: 3000000
+  total_timesteps: 8000000
   scenario_family: mixed
   vec_env: native
   n_envs: null
@@ -11,16 +11,17 @@ args:
   eval_freq: 100000
   eval_episodes: 200
   runs_dir: /tmp/exp
-  hyperparams: /tmp/fzQ/train/hyperparams.yml
+  hyperparams: /tmp/fz8/hp_peak.yml
   progress_bar: false
   device: cpu
   demos: null
-  overrides: []
+  overrides:
+  - n_epochs=5
 hyperparams:
   n_envs: 16
   n_steps: 128
   batch_size: 512
-  n_epochs: 10
+  n_epochs: 5
   gamma: 0.99
   gae_lambda: 0.95
   learning_rate: lin_1.0e-4
@@ -45,9 +46,13 @@ hyperparams:
     learning_rate: 0.001
     balance: 1.0
     log_std: -1.0
+    perturb: 0.0
+    dagger: null
   env_kwargs:
     reward_clearance_weight: 5.0
     reward_axis_weight: 0.3
     reward_path_weight: 20.0
-command: python -m train.ppo --exp-name ship --no-progress-bar --runs-dir /tmp/exp
-  --seed 1
+    reward_axis_peak_weight: 1.0
+command: python -m train.ppo --exp-name peak1_ep5_8m --no-progress-bar --runs-dir
+  /tmp/exp --seed 1 --total-timesteps 8000000 --hyperparams /tmp/fz8/hp_peak.yml --overrides
+  n_epochs=5
