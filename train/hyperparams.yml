@@ -8,7 +8,7 @@ SnakeAvoid-v0:
   n_steps: 128
   batch_size: 512
   # 5 rather than the Zoo's 10: PPO's updates are most of the training time here, and at 5
-  # epochs 8M steps take 21.6 min alone, against ~19 min for 6M steps at 10 (our runs of
+  # epochs 8M PPO steps took 19.7 min alone, against 19.3 min for 6M steps at 10 (our runs of
   # 2026-12-14: 8M steps at 5 epochs shipped, 93.7% on validation; 6M at 5 epochs 89.3%).
   n_epochs: 5
   gamma: 0.99
