@@ -306,6 +306,40 @@ def test_sb3_adapter_infos() -> None:
     assert any(f["TimeLimit.truncated"] for f in finished) or any(f["contact"] or f["is_success"] for f in finished)
 
 
+def test_sb3_adapter_matches_dummy_vec_env_over_single_envs() -> None:
+    """NativeVecEnv, whose step the core builds, against SB3's own DummyVecEnv over gym.make
+    envs with the same seeds: the same observations, rewards and dones bit for bit, the same
+    terminal observations and info entries, and episode = {r, l} as SB3's VecMonitor counts."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor
+
+    from snake_avoid.sb3 import NativeVecEnv
+
+    n, limit = 3, 25
+    native = NativeVecEnv(n, seed=4, max_episode_steps=limit)
+    reference = VecMonitor(DummyVecEnv([lambda: gym.make("SnakeAvoid-v0", max_episode_steps=limit)] * n))
+    reference.seed(4)
+    assert_identical(native.reset(), reference.reset())
+    ended = 0
+    for a in random_actions(4, 90, (n, 3)):
+        obs, rewards, dones, infos = native.step(a)
+        expected_obs, expected_rewards, expected_dones, expected_infos = reference.step(a)
+        assert_identical(obs, expected_obs)
+        assert_identical(rewards, expected_rewards)
+        assert_identical(dones, expected_dones)
+        for info, expected, done in zip(infos, expected_infos, dones):
+            shared = {"is_success", "contact", "min_clearance", "switches", "energy", "numerical_failure"}
+            if done:
+                assert_identical(info["terminal_observation"], expected["terminal_observation"])
+                assert info["TimeLimit.truncated"] is expected["TimeLimit.truncated"]
+                assert info["episode"]["l"] == expected["episode"]["l"]
+                assert info["episode"]["r"] == pytest.approx(expected["episode"]["r"], abs=1e-4)  # VecMonitor sums float32
+                shared |= {"terminal_observation", "TimeLimit.truncated", "episode"}
+                ended += 1
+            assert set(info) == shared
+            assert all(info[k] == expected[k] for k in shared - {"terminal_observation", "episode"})
+    assert ended >= 3
+
+
 def test_sb3_adapter_reset_matches_vector_env() -> None:
     from snake_avoid.sb3 import NativeVecEnv
 

@@ -1,13 +1,13 @@
 """Stable-Baselines3 `VecEnv` adapter over the native batched env (`SnakeAvoidVectorEnv`).
 
 SB3 expects same-step autoreset with the last observation in `infos[i]["terminal_observation"]`
-and `TimeLimit.truncated`; this adapter runs the native env in `AutoresetMode.SAME_STEP` and
-converts its dict-of-arrays info into SB3's list of dicts.
+and `TimeLimit.truncated`; this adapter runs the native env in `AutoresetMode.SAME_STEP` through
+`SnakeAvoidVectorEnv.step_sb3`, whose list of info dicts the core builds (in Python that took
+~55 us of a 16-env step under PPO).
 """
 
 from __future__ import annotations
 
-import inspect
 from typing import Any, Sequence
 
 import numpy as np
@@ -15,17 +15,6 @@ from gymnasium.vector import AutoresetMode
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvStepReturn
 
 from snake_avoid.vector import SnakeAvoidVectorEnv
-
-
-def _env_info(is_success: bool, contact: bool, min_clearance: float, switches: int, energy: float,
-              numerical_failure: bool) -> dict[str, Any]:
-    """One sub-env's SB3 info dict (a dict display: twice as fast per env as a comprehension)."""
-    return {"is_success": is_success, "contact": contact, "min_clearance": min_clearance, "switches": switches,
-            "energy": energy, "numerical_failure": numerical_failure}
-
-
-#: Info entries copied into SB3's per-env dicts.
-INFO_KEYS = tuple(inspect.signature(_env_info).parameters)
 
 
 class NativeVecEnv(VecEnv):
@@ -38,35 +27,19 @@ class NativeVecEnv(VecEnv):
         super().__init__(num_envs, self.venv.single_observation_space, self.venv.single_action_space)
         self._seed = seed
         self._actions = np.zeros((num_envs, 3))
-        self._episode_returns = np.zeros(num_envs)
-        self._episode_lengths = np.zeros(num_envs, dtype=np.int64)
 
     def reset(self) -> np.ndarray:
         obs, _ = self.venv.reset(seed=self._seed)
         self._seed += self.num_envs  # a later reset() draws fresh seeds, as DummyVecEnv does
-        self._episode_returns[:] = 0.0
-        self._episode_lengths[:] = 0
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, dtype=np.float64)
 
     def step_wait(self) -> VecEnvStepReturn:
-        obs, rewards, terminated, truncated, info = self.venv.step(self._actions)
-        self._episode_returns += rewards
-        self._episode_lengths += 1
-        dones = terminated | truncated
-        # Columns as Python lists once, not one numpy scalar per entry and env. (The info of a
-        # sub-env that ended is its final step's: final_info holds the same arrays.)
-        infos: list[dict[str, Any]] = list(map(_env_info, *(info[k].tolist() for k in INFO_KEYS)))
-        for i in np.flatnonzero(dones).tolist():
-            d = infos[i]
-            d["terminal_observation"] = info["final_obs"][i]
-            d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-            d["episode"] = {"r": float(self._episode_returns[i]), "l": int(self._episode_lengths[i])}
-            self._episode_returns[i] = 0.0
-            self._episode_lengths[i] = 0
-        return obs, rewards.astype(np.float32), dones, infos
+        # Built in the core: the infos, float32 rewards, and for ended episodes
+        # terminal_observation, TimeLimit.truncated and episode = {r, l}.
+        return self.venv.step_sb3(self._actions)
 
     def close(self) -> None:
         pass

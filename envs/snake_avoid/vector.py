@@ -146,14 +146,30 @@ class SnakeAvoidVectorEnv(VectorEnv):
         obs, rewards, terminated, truncated, restarted, final_obs, info = self._core.step_autoreset(
             np.asarray(actions, dtype=np.float64), self._autoreset, self.max_episode_steps)
         if restarted.any():
-            for i in np.flatnonzero(restarted).tolist():
-                self.scenarios[i] = self._queued[i]
-                self._queue_next(i)
+            self._started_queued(np.flatnonzero(restarted).tolist())
             if self._autoreset == "same_step":
                 # The step's info is the final step's for every sub-env: final_info holds the same arrays.
                 info["final_info"] = dict(info)
                 info["final_obs"] = final_obs
         return obs, rewards, terminated, truncated, info
+
+    def step_sb3(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        """The step of Stable-Baselines3's `VecEnv` (for `snake_avoid.sb3.NativeVecEnv`), built in
+        the core: (obs, float32 rewards, dones, a list of info dicts), same-step autoreset with
+        `terminal_observation`, `TimeLimit.truncated` and `episode` in the infos of ended episodes."""
+        if self._autoreset != "same_step":
+            raise _core.InvalidParameterError(f"invalid autoreset_mode = {self.metadata['autoreset_mode']} for step_sb3: allowed SAME_STEP")
+        if not hasattr(self, "_seeded"):
+            raise ResetNeeded("SnakeAvoidVectorEnv.step_sb3() called before reset()")
+        obs, rewards, dones, restarted, infos = self._core.step_sb3(np.asarray(actions, dtype=np.float64), self.max_episode_steps)
+        self._started_queued(restarted)
+        return obs, rewards, dones, infos
+
+    def _started_queued(self, indices: list[int]) -> None:
+        """The sub-envs `indices` started their queued episodes: queue the next ones."""
+        for i in indices:
+            self.scenarios[i] = self._queued[i]
+            self._queue_next(i)
 
     def episode_stats(self, i: int) -> dict[str, Any]:
         """Totals of sub-env i's current (or just ended) episode."""

@@ -9,7 +9,7 @@
 use crate::env::{Env, EpisodeTotals, StepInfo, OBS_DIM};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -270,6 +270,11 @@ fn check_action(a: &[f64; 3]) -> SimResult<()> {
 
 /// Run `work` on every job, on the calling thread and the pool's (if any), and return the first
 /// error.
+///
+/// Each thread owns a block of consecutive jobs, the same every step, so an environment stays on
+/// one core and its state in that core's cache (taking the next job from one shared counter moved
+/// half the environments between cores every step: 1.5x instead of 1.9x on 2 threads at N = 16).
+/// A thread done with its block takes the last jobs of the others, from their back ends.
 fn for_each_parallel<J: Send>(
     pool: Option<&rayon::ThreadPool>,
     step_begun: &Arc<AtomicBool>,
@@ -280,24 +285,41 @@ fn for_each_parallel<J: Send>(
     let Some(pool) = pool else {
         return jobs.try_for_each(work);
     };
-    // The calling thread works beside the pool's threads, taking the next environment from
-    // a shared counter: one wake-up per step instead of two, and no thread idles while
-    // environments remain.
     let jobs: Vec<_> = jobs.map(|job| Mutex::new(Some(job))).collect();
     let results: Vec<Mutex<SimResult<()>>> = jobs.iter().map(|_| Mutex::new(Ok(()))).collect();
-    let next = AtomicUsize::new(0);
-    let take_jobs = || loop {
-        let i = next.fetch_add(1, Ordering::Relaxed);
-        let Some(slot) = jobs.get(i) else { break };
-        let job = slot.lock().expect("job slot").take().expect("each job is taken once");
+    let threads = pool.current_num_threads() + 1;
+    let blocks = Blocks::new(jobs.len(), threads);
+    let finished = AtomicUsize::new(0);
+    let run = |i: usize| {
+        let job = jobs[i].lock().expect("job slot").take().expect("each job is taken once");
         *results[i].lock().expect("result slot") = work(job);
+        finished.fetch_add(1, Ordering::Release);
     };
-    step_begun.store(true, Ordering::Release);
-    pool.in_place_scope(|scope| {
-        for _ in 0..pool.current_num_threads() {
-            scope.spawn(|_| take_jobs());
+    let run_thread = |home: usize| {
+        while let Some(i) = blocks.take(home, End::Front) {
+            run(i);
         }
-        take_jobs();
+        for b in (1..threads).map(|k| (home + k) % threads) {
+            while let Some(i) = blocks.take(b, End::Back) {
+                run(i);
+            }
+        }
+    };
+    pool.in_place_scope(|scope| {
+        for home in 1..threads {
+            let run_thread = &run_thread;
+            scope.spawn(move |_| run_thread(home));
+        }
+        // Only now, with the jobs queued: a pool thread that stops idling finds them at once
+        // (raised before the spawns, it sent the threads to sleep for ~25 us a step).
+        step_begun.store(true, Ordering::Release);
+        run_thread(0);
+        // Wait for the other threads' last jobs awake (the scope's own wait sleeps, and waking
+        // takes as long as a job), for at most STAY_AWAKE.
+        let start = Instant::now();
+        while finished.load(Ordering::Acquire) < jobs.len() && start.elapsed() < STAY_AWAKE {
+            std::hint::spin_loop();
+        }
     });
     // Keep the pool's threads awake until the next step begins or STAY_AWAKE has passed.
     step_begun.store(false, Ordering::Release);
@@ -311,6 +333,48 @@ fn for_each_parallel<J: Send>(
         });
     }
     results.into_iter().try_for_each(|r| r.into_inner().expect("result slot"))
+}
+
+/// Which end of a block a thread takes its next job from.
+#[derive(Clone, Copy)]
+enum End {
+    Front,
+    Back,
+}
+
+/// The jobs 0..len split into one block of consecutive jobs per thread, each the range of its
+/// jobs not yet taken, packed as (front << 32) | back so one atomic update takes a job.
+struct Blocks(Vec<AtomicU64>);
+
+impl Blocks {
+    fn new(len: usize, threads: usize) -> Self {
+        assert!(len < u32::MAX as usize, "job indices fit in 32 bits");
+        Self(
+            (0..threads)
+                .map(|b| AtomicU64::new(((b * len / threads) as u64) << 32 | ((b + 1) * len / threads) as u64))
+                .collect(),
+        )
+    }
+
+    /// Take the next job of block `b` from `end`, if any is left.
+    fn take(&self, b: usize, end: End) -> Option<usize> {
+        let block = &self.0[b];
+        let mut range = block.load(Ordering::Acquire);
+        loop {
+            let (front, back) = (range >> 32, range & u64::from(u32::MAX));
+            if front >= back {
+                return None;
+            }
+            let (taken, rest) = match end {
+                End::Front => (front, range + (1 << 32)),
+                End::Back => (back - 1, range - 1),
+            };
+            match block.compare_exchange_weak(range, rest, Ordering::AcqRel, Ordering::Acquire) {
+                Ok(_) => return Some(taken as usize),
+                Err(now) => range = now,
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -356,6 +420,39 @@ mod tests {
         assert_eq!(&obs[..OBS_DIM], &expected[..]);
         assert_eq!(batch.envs()[0].scenario(), &scenario(0.7));
         assert_eq!(batch.envs()[0].stats().steps, 0);
+    }
+
+    /// Every job is taken exactly once, by its block's owner from the front or by other threads
+    /// from the back, also when all threads take at once; blocks are consecutive and balanced.
+    #[test]
+    fn blocks_hand_out_every_job_once() {
+        for (len, threads) in [(0, 2), (1, 2), (5, 3), (16, 2), (17, 3), (64, 4)] {
+            let blocks = Blocks::new(len, threads);
+            let owned: Vec<Vec<usize>> =
+                (0..threads).map(|b| std::iter::from_fn(|| blocks.take(b, End::Front)).collect()).collect();
+            assert_eq!(owned.concat(), (0..len).collect::<Vec<_>>(), "len {len}, threads {threads}");
+            assert!(owned.iter().all(|o| o.len().abs_diff(len / threads) <= 1));
+
+            let blocks = Blocks::new(len, threads);
+            let taken: Vec<Vec<usize>> = std::thread::scope(|scope| {
+                let handles: Vec<_> = (0..threads)
+                    .map(|home| {
+                        let blocks = &blocks;
+                        scope.spawn(move || {
+                            let mut mine: Vec<usize> = std::iter::from_fn(|| blocks.take(home, End::Front)).collect();
+                            for b in (1..threads).map(|k| (home + k) % threads) {
+                                mine.extend(std::iter::from_fn(|| blocks.take(b, End::Back)));
+                            }
+                            mine
+                        })
+                    })
+                    .collect();
+                handles.into_iter().map(|h| h.join().expect("thread")).collect()
+            });
+            let mut all = taken.concat();
+            all.sort_unstable();
+            assert_eq!(all, (0..len).collect::<Vec<_>>(), "len {len}, threads {threads}");
+        }
     }
 
     /// A restart needs a queued scenario: without one the step is refused and nothing changes.

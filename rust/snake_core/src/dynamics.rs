@@ -54,6 +54,17 @@ impl Scratch {
         }
     }
 
+    /// Zero every buffer, as `new` leaves them.
+    pub fn clear(&mut self) {
+        for buffer in
+            [&mut self.sin_theta, &mut self.cos_theta, &mut self.wheel_speed, &mut self.link_rate, &mut self.torque]
+        {
+            buffer.fill(0.0);
+        }
+        self.b.fill([0.0; 2]);
+        self.lanes.fill([[0.0; 2]; 4]);
+    }
+
     /// Column i of B: b_i - b_{i+1}.
     #[inline]
     pub fn b_column(&self, i: usize) -> Vec2 {

@@ -265,6 +265,8 @@ impl StepInfo {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct EpisodeStats {
     pub steps: u64,
+    /// The episode's return: the sum of its steps' rewards, in step order.
+    pub reward: f64,
     pub switches: u64,
     pub contact_steps: u64,
     /// Smallest clearance of the episode, m.
@@ -287,6 +289,9 @@ pub struct EpisodeStats {
 /// The episode totals a step reports, read when the step ends (before any restart).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct EpisodeTotals {
+    pub steps: u64,
+    /// The episode's return so far.
+    pub reward: f64,
     pub switches: u64,
     pub energy: f64,
     pub min_clearance: f64,
@@ -337,7 +342,8 @@ impl Env {
 
     /// Start a new episode (optionally in a new scenario). On error nothing changes.
     pub fn reset(&mut self, scenario: Option<Scenario>, phase: f64) -> SimResult<()> {
-        self.sim = start(&self.steady, &self.cfg, phase)?;
+        self.sim.restart(&self.steady, self.cfg.ctrl, self.cfg.integ, phase, [0.0, 0.0])?;
+        center_on_course(&mut self.sim);
         if let Some(s) = scenario {
             self.scenario = s;
         }
@@ -397,6 +403,8 @@ impl Env {
     pub fn totals(&self) -> EpisodeTotals {
         let s = &self.stats;
         EpisodeTotals {
+            steps: s.steps,
+            reward: s.reward,
             switches: s.switches,
             energy: s.energy,
             min_clearance: s.min_clearance,
@@ -521,6 +529,7 @@ impl Env {
         info.terminated = info.is_success || info.numerical_failure || (info.contact && self.cfg.terminate_on_contact);
         let s = &mut self.stats;
         s.steps += 1;
+        s.reward += info.reward();
         s.progress += progress;
         s.energy += work;
         s.min_clearance = s.min_clearance.min(info.min_clearance);
@@ -599,8 +608,13 @@ impl Env {
 /// the course line x = 0.
 fn start(steady: &SteadyGait, cfg: &EnvConfig, phase: f64) -> SimResult<Simulator> {
     let mut sim = Simulator::in_steady_gait(steady, cfg.ctrl, cfg.integ, phase, [0.0, 0.0])?;
-    sim.shift_x(-sim.trace().last().axis_x);
+    center_on_course(&mut sim);
     Ok(sim)
+}
+
+/// Shift the robot started with its head at x = 0 so that its trace's axis lies on x = 0.
+fn center_on_course(sim: &mut Simulator) {
+    sim.shift_x(-sim.trace().last().axis_x);
 }
 
 #[cfg(test)]

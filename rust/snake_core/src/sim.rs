@@ -164,6 +164,13 @@ impl Rk4 {
         }
     }
 
+    /// Zero every buffer, as `new` leaves them.
+    fn clear(&mut self) {
+        for buffer in self.k.iter_mut().chain([&mut self.stage]).chain(self.trig.iter_mut()) {
+            buffer.fill(0.0);
+        }
+    }
+
     /// One classical RK4 step of size h from (t, y) into `out`.
     ///
     /// On x86_64 CPUs with AVX2 and FMA the same code runs compiled for them: three-operand and
@@ -390,34 +397,67 @@ impl Simulator {
     ) -> SimResult<Self> {
         let robot = *steady.robot();
         let model = Model::new(robot, ctrl)?;
+        let len = model.state_len();
+        let mut sim = Self {
+            model,
+            dt: integ.dt,
+            t: 0.0,
+            state: vec![0.0; len],
+            next: vec![0.0; len],
+            saved: vec![0.0; len],
+            mid: vec![0.0; len],
+            mid_from_dense: false,
+            trace: Trace::new(steady.gait(), 0.0, [0.0, 0.0]),
+            pending: None,
+            scratch: Scratch::new(robot.n),
+            rk: Rk4::new(len),
+        };
+        sim.restart(steady, ctrl, integ, phase, head)?;
+        Ok(sim)
+    }
+
+    /// Start again as `in_steady_gait` does, in this simulator's buffers: for the same robot no
+    /// allocation, and the same simulator as a new one, buffers included. (A new simulator per
+    /// episode scattered the buffers of a batch's environments over shared cache lines.) On error
+    /// nothing changes.
+    pub fn restart(
+        &mut self,
+        steady: &SteadyGait,
+        ctrl: ControllerParams,
+        integ: IntegrationParams,
+        phase: f64,
+        head: [f64; 2],
+    ) -> SimResult<()> {
+        let robot = *steady.robot();
+        let model = Model::new(robot, ctrl)?;
         integ.validate()?;
         check_range("phase", phase, -1e6, 1e6)?;
         check_range("head", head[0], -1e9, 1e9)?;
         check_range("head", head[1], -1e9, 1e9)?;
-        let trace = Trace::new(steady.gait(), phase, head);
-        let serp = trace.last().gait;
-        let n = robot.n;
-        let mut state = vec![0.0; model.state_len()];
+        if model.state_len() != self.state.len() {
+            *self = Self::in_steady_gait(steady, ctrl, integ, phase, head)?;
+            return Ok(());
+        }
+        self.model = model;
+        self.dt = integ.dt;
+        self.t = 0.0;
+        self.trace.restart(steady.gait(), phase, head);
+        let serp = self.trace.last().gait;
+        let state = &mut self.state;
+        state.fill(0.0);
         state[X] = head[0];
         state[Y] = head[1];
         state[V] = ctrl.speed;
         state[OMEGA] = serp.angle_derivs(0.0).1 * ctrl.speed;
-        steady.body_angles(phase, &mut state[THETA..THETA + n]);
-        let sim = Self {
-            model,
-            dt: integ.dt,
-            t: 0.0,
-            next: state.clone(),
-            saved: state.clone(),
-            mid: state.clone(),
-            mid_from_dense: false,
-            state,
-            trace,
-            pending: None,
-            scratch: Scratch::new(n),
-            rk: Rk4::new(model.state_len()),
-        };
-        Ok(sim)
+        steady.body_angles(phase, &mut state[THETA..THETA + robot.n]);
+        for copy in [&mut self.next, &mut self.saved, &mut self.mid] {
+            copy.copy_from_slice(state);
+        }
+        self.mid_from_dense = false;
+        self.pending = None;
+        self.scratch.clear();
+        self.rk.clear();
+        Ok(())
     }
 
     pub fn model(&self) -> &Model {
@@ -671,6 +711,38 @@ impl Simulator {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A restart in place gives the simulator a new one is, every buffer included, after steps
+    /// and switches have grown its trace; a rejected restart changes nothing.
+    #[test]
+    fn restart_in_place_is_a_new_simulator() {
+        let robot = RobotParams::default();
+        let (ctrl, integ) = (ControllerParams::default(), IntegrationParams::default());
+        let steady = SteadyGait::new(robot, Gait::default()).unwrap();
+        let mut sim = Simulator::in_steady_gait(&steady, ctrl, integ, 0.4, [0.0, 0.0]).unwrap();
+        for k in 0..60 {
+            if k % 20 == 5 {
+                let gait = Gait { w: 0.9 + 0.01 * k as f64, quarter_length: 2.0 };
+                sim.request_switch(gait, sim.eta() + 0.01, SwitchRule::Continuous, Infeasible::Defer).unwrap();
+            }
+            sim.step().unwrap();
+        }
+        assert!(sim.trace().segments().len() > 1);
+        let before = format!("{sim:?}");
+        let rejected = sim.restart(&steady, ctrl, integ, f64::NAN, [0.0, 0.0]);
+        assert!(matches!(rejected, Err(SimError::InvalidParam { name: "phase", .. })), "{rejected:?}");
+        assert_eq!(format!("{sim:?}"), before);
+        sim.restart(&steady, ctrl, integ, 2.9, [0.5, -1.0]).unwrap();
+        let fresh = Simulator::in_steady_gait(&steady, ctrl, integ, 2.9, [0.5, -1.0]).unwrap();
+        assert_eq!(format!("{sim:?}"), format!("{fresh:?}"));
+        sim.step().unwrap();
+        let mut fresh = fresh;
+        fresh.step().unwrap();
+        assert_eq!(
+            sim.state().iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+            fresh.state().iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+        );
+    }
 
     /// The AVX2/FMA build of the RK4 step and the portable one agree to round-off, and the
     /// step taken is the one the dispatch picks.

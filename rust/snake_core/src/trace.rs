@@ -242,7 +242,15 @@ pub struct Trace {
 impl Trace {
     /// A trace of one gait whose point at eta = 0 is `origin` and whose phase there is `psi`.
     pub fn new(gait: Gait, psi: f64, origin: [f64; 2]) -> Self {
-        Self { segments: vec![Segment::new(0.0, Serpenoid::new(gait, psi), origin)] }
+        let mut trace = Self { segments: Vec::new() };
+        trace.restart(gait, psi, origin);
+        trace
+    }
+
+    /// Make this the trace `new` gives, keeping the segments' storage.
+    pub fn restart(&mut self, gait: Gait, psi: f64, origin: [f64; 2]) {
+        self.segments.clear();
+        self.segments.push(Segment::new(0.0, Serpenoid::new(gait, psi), origin));
     }
 
     pub fn segments(&self) -> &[Segment] {

@@ -6,6 +6,7 @@ use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2, PyReadonlyArrayDyn};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyArithmeticError, PyValueError};
+use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use snake_core::batch::{Autoreset, BatchEnv as CoreBatch, Command, Outcome};
@@ -511,6 +512,9 @@ type AutoresetStep<'py> = (
     Bound<'py, PyArray2<f32>>,
     Bound<'py, PyDict>,
 );
+/// What `BatchEnv.step_sb3` returns: (obs, rewards, dones, restarted, infos).
+type Sb3Step<'py> =
+    (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>, Vec<usize>, Bound<'py, PyList>);
 /// What `Env.step` returns: (observation, reward, terminated, info).
 type EnvStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>);
 
@@ -663,6 +667,34 @@ impl BatchEnv {
     fn env(&self, i: usize) -> PyResult<&CoreEnv> {
         self.batch.envs().get(i).ok_or_else(|| invalid("i", i, &format!("[0, {})", self.batch.len())))
     }
+
+    /// The checked `BatchEnv::step_autoreset` behind `step_autoreset` and `step_sb3`, with the GIL
+    /// released: (obs, final_obs, outcomes).
+    fn run_autoreset(
+        &mut self,
+        py: Python<'_>,
+        actions: &PyReadonlyArrayDyn<'_, f64>,
+        mode: Autoreset,
+        max_episode_steps: Option<u64>,
+    ) -> PyResult<(Vec<f32>, Vec<f32>, Vec<Outcome>)> {
+        let n = self.batch.len();
+        let a = actions.as_array();
+        if a.shape() != [n, 3] {
+            return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
+        }
+        let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
+        if max_episode_steps == Some(0) {
+            return Err(invalid("max_episode_steps", 0, "None or >= 1"));
+        }
+        let actions: Vec<[f64; 3]> = a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
+        let mut obs = vec![0.0f32; n * OBS_DIM];
+        let mut final_obs = vec![0.0f32; n * OBS_DIM];
+        let mut outcomes = vec![Outcome::default(); n];
+        let batch = &mut self.batch;
+        py.detach(|| batch.step_autoreset(&actions, mode, max_episode_steps, &mut obs, &mut final_obs, &mut outcomes))
+            .map_err(to_py)?;
+        Ok((obs, final_obs, outcomes))
+    }
 }
 
 #[pymethods]
@@ -769,27 +801,13 @@ impl BatchEnv {
         mode: &str,
         max_episode_steps: Option<u64>,
     ) -> PyResult<AutoresetStep<'py>> {
-        let n = self.batch.len();
-        let a = actions.as_array();
-        if a.shape() != [n, 3] {
-            return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
-        }
-        let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
-        if max_episode_steps == Some(0) {
-            return Err(invalid("max_episode_steps", 0, "None or >= 1"));
-        }
         let mode = match mode {
             "next_step" => Autoreset::NextStep,
             "same_step" => Autoreset::SameStep,
             _ => return Err(invalid("mode", mode, "'next_step' or 'same_step'")),
         };
-        let actions: Vec<[f64; 3]> = a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
-        let mut obs = vec![0.0f32; n * OBS_DIM];
-        let mut final_obs = vec![0.0f32; n * OBS_DIM];
-        let mut outcomes = vec![Outcome::default(); n];
-        let batch = &mut self.batch;
-        py.detach(|| batch.step_autoreset(&actions, mode, max_episode_steps, &mut obs, &mut final_obs, &mut outcomes))
-            .map_err(to_py)?;
+        let n = self.batch.len();
+        let (obs, final_obs, outcomes) = self.run_autoreset(py, &actions, mode, max_episode_steps)?;
         let infos: Vec<StepInfo> = outcomes.iter().map(|o| o.info).collect();
         let totals: Vec<EpisodeTotals> = outcomes.iter().map(|o| o.totals).collect();
         let info = info_columns(py, &infos, &totals)?;
@@ -802,6 +820,53 @@ impl BatchEnv {
             column(|o| o.restarted),
             Array2::from_shape_vec((n, OBS_DIM), final_obs).expect("n x D").into_pyarray(py),
             info,
+        ))
+    }
+
+    /// `step_autoreset` in "same_step" mode, returning what Stable-Baselines3's `VecEnv.step_wait`
+    /// returns, built here rather than in Python: (obs (N x D) float32, rewards (N,) float32,
+    /// dones (N,), restarted (the indices of the envs restarted), infos). `infos[i]` is a dict of
+    /// the step's is_success, contact, min_clearance, numerical_failure and the episode's
+    /// switches and energy; for an env whose episode ended also terminal_observation (D,),
+    /// TimeLimit.truncated and episode = {r: return, l: length}.
+    #[allow(clippy::type_complexity)]
+    #[pyo3(signature = (actions, max_episode_steps=None))]
+    fn step_sb3<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: PyReadonlyArrayDyn<'py, f64>,
+        max_episode_steps: Option<u64>,
+    ) -> PyResult<Sb3Step<'py>> {
+        let n = self.batch.len();
+        let (obs, final_obs, outcomes) = self.run_autoreset(py, &actions, Autoreset::SameStep, max_episode_steps)?;
+        let infos = PyList::empty(py);
+        let mut restarted = Vec::new();
+        for (i, o) in outcomes.iter().enumerate() {
+            let d = PyDict::new(py);
+            d.set_item(intern!(py, "is_success"), o.info.is_success)?;
+            d.set_item(intern!(py, "contact"), o.info.contact)?;
+            d.set_item(intern!(py, "min_clearance"), o.info.min_clearance)?;
+            d.set_item(intern!(py, "switches"), o.totals.switches)?;
+            d.set_item(intern!(py, "energy"), o.totals.energy)?;
+            d.set_item(intern!(py, "numerical_failure"), o.info.numerical_failure)?;
+            if o.restarted {
+                restarted.push(i);
+                let last = PyArray1::from_slice(py, &final_obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
+                d.set_item(intern!(py, "terminal_observation"), last)?;
+                d.set_item(intern!(py, "TimeLimit.truncated"), o.truncated)?;
+                let episode = PyDict::new(py);
+                episode.set_item(intern!(py, "r"), o.totals.reward)?;
+                episode.set_item(intern!(py, "l"), o.totals.steps)?;
+                d.set_item(intern!(py, "episode"), episode)?;
+            }
+            infos.append(d)?;
+        }
+        Ok((
+            Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py),
+            outcomes.iter().map(|o| o.info.reward() as f32).collect::<Vec<f32>>().into_pyarray(py),
+            outcomes.iter().map(|o| o.info.terminated || o.truncated).collect::<Vec<bool>>().into_pyarray(py),
+            restarted,
+            infos,
         ))
     }
 
