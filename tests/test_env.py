@@ -227,6 +227,47 @@ def test_seed_determines_scenario(make_env: Callable[..., gym.Env]) -> None:
     assert scenarios[0] == sample("mixed", np.random.default_rng(1))
 
 
+def reference_sample(family: str, rng: np.random.Generator) -> Scenario:
+    """The scenario distribution of snake_avoid.scenarios written with the Generator's own
+    uniform() and integers(), the calls `sample` reproduces through the bit generator."""
+    from snake_avoid import scenarios as sc
+
+    def obstacle(y: float, inside: float | None = None) -> Obstacle:
+        if rng.random() < sc.RECT_PROBABILITY:
+            width, depth = rng.uniform(*sc.RECT_WIDTH), rng.uniform(*sc.RECT_DEPTH)
+            x = rng.uniform(*(sc.OBSTACLE_X if inside is None else (-inside + width / 2, inside - width / 2)))
+            return Obstacle("rect", x, y, width=width, depth=depth)
+        radius = rng.uniform(*sc.CIRCLE_RADIUS)
+        x = rng.uniform(*(sc.OBSTACLE_X if inside is None else (-inside + radius, inside - radius)))
+        return Obstacle("circle", x, y, radius=radius)
+
+    if family == "mixed":
+        family = FAMILIES[int(rng.integers(0, 3))]
+    phase, width = rng.uniform(0.0, 2.0 * math.pi), None
+    if family == "open":
+        obstacles = [obstacle(rng.uniform(*sc.OBSTACLE_Y))]
+    elif family == "corridor":
+        width = rng.uniform(*sc.CORRIDOR_WIDTH)
+        obstacles = [obstacle(rng.uniform(*sc.OBSTACLE_Y), inside=width / 2)]
+    else:
+        y, obstacles = rng.uniform(*sc.SLALOM_FIRST_Y), []
+        for _ in range(sc.SLALOM_COUNT):
+            obstacles.append(obstacle(y))
+            y += rng.uniform(*sc.SLALOM_SPACING)
+    return Scenario(obstacles=tuple(obstacles), corridor_width=width, phase=phase, family=family)
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_sample_draws_what_the_generator_calls_draw(family: str) -> None:
+    """Consecutive scenarios of one generator, and the generator's state after them (its buffered
+    32-bit half included), equal the reference's bit for bit."""
+    for seed in range(40):
+        ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+        for _ in range(5):
+            assert sample(family, ours) == reference_sample(family, theirs)
+        assert ours.bit_generator.state == theirs.bit_generator.state
+
+
 def test_bit_identical_across_processes() -> None:
     here = episode_digest(11, 80)
     child = run_python("import helpers; print(helpers.episode_digest(11, 80))")

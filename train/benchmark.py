@@ -170,32 +170,8 @@ def ppo_setup(seed: int) -> tuple[Any, dict[str, Any]]:
 
 def bench_ppo(kinds: list[str], timesteps: int, seed: int) -> list[Row]:
     import torch
-    from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    from train.ppo import build_model
-
-    class EnvTimer(VecEnvWrapper):
-        """Accumulates the wall time spent inside the wrapped VecEnv."""
-
-        def __init__(self, venv: Any) -> None:
-            super().__init__(venv)
-            self.seconds = 0.0
-
-        def _timed(self, fn: Callable[..., Any], *a: Any) -> Any:
-            start = time.perf_counter()
-            try:
-                return fn(*a)
-            finally:
-                self.seconds += time.perf_counter() - start
-
-        def reset(self) -> Any:
-            return self._timed(self.venv.reset)
-
-        def step_async(self, actions: Any) -> None:
-            self._timed(self.venv.step_async, actions)
-
-        def step_wait(self) -> Any:
-            return self._timed(self.venv.step_wait)
+    from train.ppo import EnvTimer, build_model
 
     torch.set_num_threads(1)
     rows = []

@@ -201,8 +201,9 @@ def train(args: Args) -> Path:
               "hyperparams": params, "command": " ".join(["python -m train.ppo", *sys.argv[1:]])}
     (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
 
-    model = build_model(args, params, tensorboard_log=str(run_dir / "tb"))
+    model = build_model(args, params, tensorboard_log=str(run_dir / "tb"), wrap=EnvTimer)
     venv = model.get_env()
+    env_timer = venv.venv  # VecNormalize(EnvTimer(the training VecEnv))
     timing: dict[str, Any] = {}
     if params.get("pretrain"):
         start = time.perf_counter()
@@ -210,18 +211,22 @@ def train(args: Args) -> Path:
         timing["pretrain_seconds"] = time.perf_counter() - start
     callbacks = []
     if args.eval_freq > 0:
-        eval_env = VecNormalize(VecMonitor(make_vec_env(args, min(args.eval_episodes, 16), 10_000,
-                                                        env_kwargs_of(params))),
-                                norm_obs=venv.norm_obs, norm_reward=False, training=False)
+        eval_timer = EnvTimer(make_vec_env(args, min(args.eval_episodes, 16), 10_000, env_kwargs_of(params)))
+        eval_env = VecNormalize(VecMonitor(eval_timer), norm_obs=venv.norm_obs, norm_reward=False, training=False)
         callbacks.append(SyncedEvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
                                             eval_freq=max(args.eval_freq // model.n_envs, 1), deterministic=True,
                                             best_model_save_path=str(run_dir / "best"), log_path=str(run_dir)))
+    env_timer.seconds = 0.0
     start = time.perf_counter()
     model.learn(total_timesteps=args.total_timesteps, callback=callbacks, progress_bar=args.progress_bar)
     elapsed = time.perf_counter() - start
     model.save(run_dir / "model.zip")
     venv.save(str(run_dir / "vecnormalize.pkl"))
-    timing.update(ppo_seconds=elapsed, timesteps=int(model.num_timesteps))
+    # Wall time inside the training VecEnv, and inside the periodic evaluation's.
+    timing.update(ppo_seconds=elapsed, timesteps=int(model.num_timesteps), env_seconds=env_timer.seconds,
+                  env_share=env_timer.seconds / elapsed)
+    if args.eval_freq > 0:
+        timing["eval_env_seconds"] = eval_timer.seconds
     timing["wall_seconds"] = timing.get("pretrain_seconds", 0.0) + elapsed
     (run_dir / "timing.yml").write_text(yaml.safe_dump(timing))
     print(f"trained {model.num_timesteps} steps in {timing['wall_seconds']:.0f} s -> {run_dir}")
@@ -309,6 +314,39 @@ def _synced_eval_callback() -> type:
 
 def SyncedEvalCallback(*a: Any, **kw: Any) -> Any:  # noqa: N802 - a class factory
     return _synced_eval_callback()(*a, **kw)
+
+
+def _env_timer() -> type:
+    """VecEnvWrapper that adds up the wall time spent inside the VecEnv it wraps (reset,
+    step_async, step_wait) in `seconds`."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class EnvTimerImpl(VecEnvWrapper):
+        def __init__(self, venv: Any) -> None:
+            super().__init__(venv)
+            self.seconds = 0.0
+
+        def _timed(self, fn: Callable[..., Any], *a: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return fn(*a)
+            finally:
+                self.seconds += time.perf_counter() - start
+
+        def reset(self) -> Any:
+            return self._timed(self.venv.reset)
+
+        def step_async(self, actions: Any) -> None:
+            self._timed(self.venv.step_async, actions)
+
+        def step_wait(self) -> Any:
+            return self._timed(self.venv.step_wait)
+
+    return EnvTimerImpl
+
+
+def EnvTimer(venv: Any) -> Any:  # noqa: N802 - a class factory
+    return _env_timer()(venv)
 
 
 def main(argv: list[str] | None = None) -> None:

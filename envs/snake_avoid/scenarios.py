@@ -163,23 +163,44 @@ class Scenario:
         return max(o.y + o.half_extents()[1] for o in self.obstacles) + half_width
 
 
-def _uniform(rng: np.random.Generator, bounds: tuple[float, float]) -> float:
-    """`rng.uniform(*bounds)` bit for bit (numpy computes low + (high - low) * random()), at a
-    third of the cost of a scalar `uniform` call."""
-    lo, hi = bounds
-    return lo + (hi - lo) * rng.random()
+class _Draws:
+    """The draws of `sample` from a Generator, bit for bit those of `rng.uniform(lo, hi)` (numpy
+    computes lo + (hi - lo) * random()) and `rng.integers(0, k)`, through the bit generator's C
+    functions (`bit_generator.ctypes`) at under half the cost of the Generator's scalar calls."""
+
+    __slots__ = ("_double", "_uint32", "_state")
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        c = rng.bit_generator.ctypes
+        self._double, self._uint32, self._state = c.next_double, c.next_uint32, c.state
+
+    def random(self) -> float:
+        return self._double(self._state)
+
+    def uniform(self, bounds: tuple[float, float]) -> float:
+        lo, hi = bounds
+        return lo + (hi - lo) * self._double(self._state)
+
+    def integer_below(self, k: int) -> int:
+        """`rng.integers(0, k)` for 2 <= k < 2**32: numpy's Lemire rejection on 32-bit draws."""
+        m = self._uint32(self._state) * k
+        if m & 0xFFFFFFFF < k:
+            threshold = (0xFFFFFFFF - (k - 1)) % k
+            while m & 0xFFFFFFFF < threshold:
+                m = self._uint32(self._state) * k
+        return m >> 32
 
 
-def _obstacle(rng: np.random.Generator, y: float, inside: float | None = None) -> Obstacle:
+def _obstacle(draws: _Draws, y: float, inside: float | None = None) -> Obstacle:
     """One obstacle at height y; with `inside` = W/2 it lies wholly within the corridor."""
-    is_rect = rng.random() < RECT_PROBABILITY
+    is_rect = draws.random() < RECT_PROBABILITY
     if is_rect:
-        width, depth = _uniform(rng, RECT_WIDTH), _uniform(rng, RECT_DEPTH)
+        width, depth = draws.uniform(RECT_WIDTH), draws.uniform(RECT_DEPTH)
         half = 0.5 * width
     else:
-        radius = _uniform(rng, CIRCLE_RADIUS)
+        radius = draws.uniform(CIRCLE_RADIUS)
         half = radius
-    x = _uniform(rng, OBSTACLE_X if inside is None else (-inside + half, inside - half))
+    x = draws.uniform(OBSTACLE_X if inside is None else (-inside + half, inside - half))
     if is_rect:
         return Obstacle("rect", x, float(y), width=width, depth=depth)
     return Obstacle("circle", x, float(y), radius=radius)
@@ -189,21 +210,22 @@ def sample(family: str, rng: np.random.Generator) -> Scenario:
     """Draw a scenario of `family` with `rng` (the env's np_random)."""
     if family not in FAMILIES:
         raise InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
+    draws = _Draws(rng)
     if family == "mixed":
-        family = FAMILIES[int(rng.integers(0, 3))]
-    phase = _uniform(rng, (0.0, 2.0 * math.pi))
+        family = FAMILIES[draws.integer_below(3)]
+    phase = draws.uniform((0.0, 2.0 * math.pi))
     width: float | None = None
     if family == "open":
-        obstacles = [_obstacle(rng, _uniform(rng, OBSTACLE_Y))]
+        obstacles = [_obstacle(draws, draws.uniform(OBSTACLE_Y))]
     elif family == "corridor":
-        width = _uniform(rng, CORRIDOR_WIDTH)
-        obstacles = [_obstacle(rng, _uniform(rng, OBSTACLE_Y), inside=0.5 * width)]
+        width = draws.uniform(CORRIDOR_WIDTH)
+        obstacles = [_obstacle(draws, draws.uniform(OBSTACLE_Y), inside=0.5 * width)]
     else:
-        y = _uniform(rng, SLALOM_FIRST_Y)
+        y = draws.uniform(SLALOM_FIRST_Y)
         obstacles = []
         for _ in range(SLALOM_COUNT):
-            obstacles.append(_obstacle(rng, y))
-            y += _uniform(rng, SLALOM_SPACING)
+            obstacles.append(_obstacle(draws, y))
+            y += draws.uniform(SLALOM_SPACING)
     return Scenario(obstacles=tuple(obstacles), corridor_width=width, phase=phase, family=family)
 
 
