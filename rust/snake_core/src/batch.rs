@@ -273,16 +273,17 @@ fn check_action(a: &[f64; 3]) -> SimResult<()> {
 ///
 /// Each thread owns a block of consecutive jobs, the same every step, so an environment stays on
 /// one core and its state in that core's cache (taking the next job from one shared counter moved
-/// half the environments between cores every step: 1.5x instead of 1.9x on 2 threads at N = 16).
-/// A thread done with its block takes the last jobs of the others, from their back ends.
+/// half the environments between cores every step: 1.5x instead of 1.8x on 2 threads at N = 16,
+/// in Rust alone). A thread done with its block takes the last jobs of the others, from their
+/// back ends. A single job runs on the calling thread.
 fn for_each_parallel<J: Send>(
     pool: Option<&rayon::ThreadPool>,
     step_begun: &Arc<AtomicBool>,
-    jobs: impl Iterator<Item = J>,
+    jobs: impl ExactSizeIterator<Item = J>,
     work: impl Fn(J) -> SimResult<()> + Sync,
 ) -> SimResult<()> {
     let mut jobs = jobs;
-    let Some(pool) = pool else {
+    let Some(pool) = pool.filter(|_| jobs.len() > 1) else {
         return jobs.try_for_each(work);
     };
     let jobs: Vec<_> = jobs.map(|job| Mutex::new(Some(job))).collect();
