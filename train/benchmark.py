@@ -10,7 +10,8 @@ env, and PPO training with three kinds of VecEnv. Prints one markdown table, wri
    see the same machine load.
 2. gymnasium.make_vec("SnakeAvoid-v0", num_envs=N, num_threads=T) for T = 1, 2: env steps/s
    (N x vector steps / time), per-env cost, 2-thread speedup and, at the largest N, the per-env
-   cost relative to the single env's step. Each repeat runs about --steps env steps. With
+   cost relative to the single env's step (the speedup also as the median of the per-repeat
+   ratios, each repeat's two runs being back to back). Each repeat runs about --steps env steps. With
    NEXT_STEP autoreset the step after an episode's end only resets (no simulation) yet counts
    as a step: ~3-4% of the steps under random actions, which flatters these rows a little.
 3. stable-baselines3 PPO (train/hyperparams.yml's SnakeAvoid-v0 block, VecNormalize as in
@@ -152,11 +153,15 @@ def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_u
         base = statistics.median(rates[THREADS[0]])
         for t, venv in venvs.items():
             rate = statistics.median(rates[t])
-            notes = [f"{t} / {THREADS[0]} threads: {rate / base:.2f}x"] if t != THREADS[0] else []
+            # Also the median of the ratios within each repeat, whose two runs follow each other
+            # and so share the machine's speed of the moment.
+            paired = statistics.median(r / b for r, b in zip(rates[t], rates[THREADS[0]]))
+            notes = [f"{t} / {THREADS[0]} threads: {rate / base:.2f}x (paired {paired:.2f}x)"] if t != THREADS[0] else []
             if n == max(sizes):
                 notes.append(f"per-env cost = {1e6 / rate / single_us:.2f}x single env step")
             rows.append(Row("vector env", f"N={n} T={t}", rate, 1e6 / rate, compare="; ".join(notes),
-                            detail={"num_envs": n, "num_threads": t, "vector_steps": vector_steps, "repeats": rates[t]}))
+                            detail={"num_envs": n, "num_threads": t, "vector_steps": vector_steps, "repeats": rates[t],
+                                    "paired_speedup": paired}))
             venv.close()
     return rows
 

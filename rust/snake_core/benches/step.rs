@@ -200,7 +200,7 @@ fn batch_step(c: &mut Criterion) {
         .measurement_time(Duration::from_secs(2));
     let cfg = env_config();
     for threads in [1usize, 2] {
-        for count in [1usize, 8, 64, 256] {
+        for count in [1usize, 8, 16, 64, 256] {
             group.throughput(Throughput::Elements(count as u64));
             let id = BenchmarkId::new(format!("threads{threads}"), count);
             group.bench_function(id, |b| {
