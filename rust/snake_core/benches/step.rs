@@ -189,8 +189,9 @@ fn env_step(c: &mut Criterion) {
     group.finish();
 }
 
-/// (d) `BatchEnv::step` of N no-switch env steps on 1 and 2 threads. Finished episodes are reset
-/// outside the timing.
+/// (d) `BatchEnv::step` of N no-switch env steps on 1 and 2 threads, the two thread counts of
+/// each N one after the other (this machine's speed drifts within minutes). Finished episodes
+/// are reset outside the timing.
 fn batch_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("batch_step");
     group
@@ -199,8 +200,8 @@ fn batch_step(c: &mut Criterion) {
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(2));
     let cfg = env_config();
-    for threads in [1usize, 2] {
-        for count in [1usize, 8, 16, 64, 256] {
+    for count in [1usize, 8, 16, 64, 256] {
+        for threads in [1usize, 2] {
             group.throughput(Throughput::Elements(count as u64));
             let id = BenchmarkId::new(format!("threads{threads}"), count);
             group.bench_function(id, |b| {
