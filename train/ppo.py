@@ -222,7 +222,8 @@ def train(args: Args) -> Path:
     elapsed = time.perf_counter() - start
     model.save(run_dir / "model.zip")
     venv.save(str(run_dir / "vecnormalize.pkl"))
-    # Wall time inside the training VecEnv, and inside the periodic evaluation's.
+    # Wall time inside the training VecEnv, and inside the periodic evaluation's; env_share is of
+    # the whole PPO time, the periodic evaluation included.
     timing.update(ppo_seconds=elapsed, timesteps=int(model.num_timesteps), env_seconds=env_timer.seconds,
                   env_share=env_timer.seconds / elapsed)
     if args.eval_freq > 0:

@@ -183,6 +183,7 @@ class _Draws:
 
     def integer_below(self, k: int) -> int:
         """`rng.integers(0, k)` for 2 <= k < 2**32: numpy's Lemire rejection on 32-bit draws."""
+        assert 2 <= k < 2**32, k  # numpy takes other paths outside this range
         m = self._uint32(self._state) * k
         if m & 0xFFFFFFFF < k:
             threshold = (0xFFFFFFFF - (k - 1)) % k
@@ -210,7 +211,12 @@ def sample(family: str, rng: np.random.Generator) -> Scenario:
     """Draw a scenario of `family` with `rng` (the env's np_random)."""
     if family not in FAMILIES:
         raise InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
-    draws = _Draws(rng)
+    with rng.bit_generator.lock:  # as the Generator's own calls do: the C functions skip it
+        return _sample(family, _Draws(rng))
+
+
+def _sample(family: str, draws: _Draws) -> Scenario:
+    """`sample` from its draws."""
     if family == "mixed":
         family = FAMILIES[draws.integer_below(3)]
     phase = draws.uniform((0.0, 2.0 * math.pi))

@@ -271,8 +271,9 @@ fn check_action(a: &[f64; 3]) -> SimResult<()> {
 /// Run `work` on every job, on the calling thread and the pool's (if any), and return the first
 /// error.
 ///
-/// Each thread owns a block of consecutive jobs, the same every step, so an environment stays on
-/// one core and its state in that core's cache (taking the next job from one shared counter moved
+/// Each thread owns a block of consecutive jobs, the same every step for the calling thread and
+/// (with one pool thread, as on 2 cores) for the pool's, so an environment stays on one core and
+/// its state in that core's cache (taking the next job from one shared counter moved
 /// half the environments between cores every step: 1.5x instead of 1.8x on 2 threads at N = 16,
 /// in Rust alone). A thread done with its block takes the last jobs of the others, from their
 /// back ends. A single job runs on the calling thread.
@@ -319,7 +320,7 @@ fn for_each_parallel<J: Send>(
         // takes as long as a job), for at most STAY_AWAKE.
         let start = Instant::now();
         while finished.load(Ordering::Acquire) < jobs.len() && start.elapsed() < STAY_AWAKE {
-            std::hint::spin_loop();
+            std::thread::yield_now();
         }
     });
     // Keep the pool's threads awake until the next step begins or STAY_AWAKE has passed.
