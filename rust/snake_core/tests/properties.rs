@@ -151,7 +151,9 @@ proptest! {
         // KE(theta + h thetadot, nu + h nudot): its rate at h = 0 exercises M(theta) and h.
         let rates = s.link_rate.clone();
         let fastest = rates.iter().fold(c.nu[0].abs() / c.robot.l, |m, w| m.max(w.abs())).max(1.0);
-        let dke = stencil(1e-4 / fastest, |h| {
+        // Step 2.5e-5 / fastest: at 1e-4 the stencil's truncation error exceeded the tolerance for
+        // long bodies (n = 20, a saved regression case); round-off stays ~8x below it.
+        let dke = stencil(2.5e-5 / fastest, |h| {
             let theta: Vec<f64> = c.theta.iter().zip(&rates).map(|(t, w)| t + h * w).collect();
             let nu = [c.nu[0] + h * nudot[0], c.nu[1] + h * nudot[1]];
             kinetic_energy(&evaluate(&c.robot, j, &theta, nu, &mut s), nu)
