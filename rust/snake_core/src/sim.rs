@@ -417,9 +417,8 @@ impl Simulator {
     }
 
     /// Start again as `in_steady_gait` does, in this simulator's buffers: for the same robot no
-    /// allocation, and the same simulator as a new one, buffers included. (A new simulator per
-    /// episode scattered the buffers of a batch's environments over shared cache lines.) On error
-    /// nothing changes.
+    /// allocation (an episode restart used to build a new simulator), and the same simulator as a
+    /// new one, buffers included. On error nothing changes.
     pub fn restart(
         &mut self,
         steady: &SteadyGait,
