@@ -258,14 +258,25 @@ def reference_sample(family: str, rng: np.random.Generator) -> Scenario:
 
 
 @pytest.mark.parametrize("family", FAMILIES)
-def test_sample_draws_what_the_generator_calls_draw(family: str) -> None:
-    """Consecutive scenarios of one generator, and the generator's state after them (its buffered
-    32-bit half included), equal the reference's bit for bit."""
+@pytest.mark.parametrize("bit_generator", [np.random.PCG64, np.random.MT19937, np.random.Philox])
+def test_sample_draws_what_the_generator_calls_draw(family: str, bit_generator: type) -> None:
+    """Consecutive scenarios of one generator, and the generator's draws after them (its buffered
+    32-bit half included), equal the reference's bit for bit, whatever the bit generator."""
     for seed in range(40):
-        ours, theirs = np.random.default_rng(seed), np.random.default_rng(seed)
+        ours, theirs = np.random.Generator(bit_generator(seed)), np.random.Generator(bit_generator(seed))
         for _ in range(5):
             assert sample(family, ours) == reference_sample(family, theirs)
-        assert ours.bit_generator.state == theirs.bit_generator.state
+        # The generators continue alike, 32-bit draws first (they use a buffered half, if any).
+        assert ours.integers(0, 2**32, 3).tolist() == theirs.integers(0, 2**32, 3).tolist()
+        assert ours.random(3).tolist() == theirs.random(3).tolist()
+
+
+def test_sample_refuses_what_is_not_a_generator() -> None:
+    for rng in (np.random.RandomState(0), np.random.PCG64(0), None):
+        with pytest.raises(InvalidParameterError, match="rng"):
+            sample("mixed", rng)  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameterError, match="scenario_family"):
+        sample("maze", np.random.default_rng(0))
 
 
 def test_bit_identical_across_processes() -> None:

@@ -190,7 +190,7 @@ def test_pinned_and_masked_resets_keep_each_sub_envs_draws_in_order(pass_scenari
     assert history == expected
 
 
-def test_core_autoreset_step_refuses_bad_arguments_unchanged(pass_scenario: dict) -> None:
+def test_core_autoreset_step_refuses_bad_arguments_unchanged() -> None:
     venv = SnakeAvoidVectorEnv(num_envs=2)
     venv.reset(seed=3)
     core, actions = venv._core, np.zeros((2, 3))
@@ -201,13 +201,43 @@ def test_core_autoreset_step_refuses_bad_arguments_unchanged(pass_scenario: dict
         core.step_autoreset(actions, "same_step", 0)
     with pytest.raises(InvalidParameterError, match="actions.shape"):
         core.step_autoreset(np.zeros((3, 3)), "same_step")
+    state = core.source_state(0)
     with pytest.raises(InvalidParameterError, match="i = 2"):
-        core.queue_reset(2, Scenario.from_dict(pass_scenario).core())
+        core.set_source(2, "mixed", state)
+    with pytest.raises(InvalidParameterError, match="scenario_family"):
+        core.set_source(0, "maze", (1, 1, False, 0))
+    with pytest.raises(InvalidParameterError, match="resets"):
+        core.step(actions, ["redraw", None], [True, True])
+    assert core.source_state(0) == state
     fresh = _core.BatchEnv(venv._config, [s.core() for s in venv.scenarios], 1)
-    with pytest.raises(InvalidParameterError, match="queued scenario"):  # nothing queued yet
+    with pytest.raises(InvalidParameterError, match="scenario source"):  # no source set yet
         fresh.step_autoreset(actions, "next_step")
+    with pytest.raises(InvalidParameterError, match="scenario source"):
+        fresh.step(actions, [None, "draw"], [True, True])
     assert [core.stats(i) for i in range(2)] == before
-    assert fresh.stats(0)["steps"] == 0
+    assert fresh.stats(0)["steps"] == 0 and fresh.drawn_scenario(1) is None
+
+
+def test_core_generators_continue_numpy_streams() -> None:
+    """The core's PCG64, which draws each sub-env's next scenarios, is left where numpy's
+    generator seeded alike is left after drawing the same scenarios (its buffered 32-bit half
+    included), and the current scenarios are the last ones drawn."""
+    from snake_avoid.scenarios import sample
+    from snake_avoid.vector import pcg64_state
+
+    venv = SnakeAvoidVectorEnv(num_envs=3, scenario_family=["mixed", "slalom", "corridor"],
+                               autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=3)
+    venv.reset(seed=40)
+    draws = np.ones(3, dtype=int)
+    for a in random_actions(2, 20, (3, 3)):
+        _, _, terminated, truncated, _ = venv.step(a)
+        draws += terminated | truncated
+    assert draws.min() >= 5
+    for i, family in enumerate(venv.families):
+        rng = np.random.default_rng(40 + i)
+        drawn = [sample(family, rng) for _ in range(draws[i])]
+        assert venv._core.source_state(i) == pcg64_state(rng)
+        assert venv.scenarios[i] == drawn[-1]
 
 
 def test_one_scenario_family_per_sub_env() -> None:

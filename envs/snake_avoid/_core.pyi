@@ -5,7 +5,8 @@ from typing import Any, TypeAlias, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Simulator", "Env", "BatchEnv", "observation_fields", "env_defaults", "InvalidParameterError", "InfeasibleSwitchError", "NumericalError", "OBS_DIM"]
+__all__ = ["Simulator", "Env", "BatchEnv", "observation_fields", "env_defaults", "sample_scenario", "scenario_ranges",
+           "InvalidParameterError", "InfeasibleSwitchError", "NumericalError", "OBS_DIM"]
 
 OBS_DIM: int
 
@@ -15,6 +16,10 @@ class NumericalError(ArithmeticError): ...
 
 _ObstacleTuple: TypeAlias = tuple[str, float, float, float, float]
 _ResetSpec: TypeAlias = tuple[float | None, list[_ObstacleTuple], float]
+# (family, phase, corridor_width, obstacles) of a drawn scenario.
+_DrawnTuple: TypeAlias = tuple[str, float, float | None, list[_ObstacleTuple]]
+# numpy's PCG64.state as (state, inc, has_uint32, uinteger).
+_Pcg64State: TypeAlias = tuple[int, int, bool, int]
 
 @final
 class Simulator:
@@ -119,12 +124,14 @@ class BatchEnv:
     @property
     def num_envs(self) -> int: ...
     def step(
-        self, actions: npt.NDArray[np.float64], resets: list[_ResetSpec | None], active: list[bool],
+        self, actions: npt.NDArray[np.float64], resets: list[_ResetSpec | str | None], active: list[bool],
         observe: bool | list[bool] = True,
     ) -> tuple[
         npt.NDArray[np.float32] | None, npt.NDArray[np.float64], npt.NDArray[np.bool_], dict[str, npt.NDArray[Any]]
     ]: ...
-    def queue_reset(self, i: int, spec: _ResetSpec) -> None: ...
+    def set_source(self, i: int, family: str, state: _Pcg64State) -> None: ...
+    def source_state(self, i: int) -> _Pcg64State | None: ...
+    def drawn_scenario(self, i: int) -> _DrawnTuple | None: ...
     def step_autoreset(
         self, actions: npt.NDArray[np.float64], mode: str, max_episode_steps: int | None = None,
     ) -> tuple[
@@ -134,7 +141,7 @@ class BatchEnv:
     def step_sb3(
         self, actions: npt.NDArray[np.float64], max_episode_steps: int | None = None,
     ) -> tuple[
-        npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_], list[int], list[dict[str, Any]]
+        npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_], list[dict[str, Any]]
     ]: ...
     def tail_y(self) -> npt.NDArray[np.float64]: ...
     def stats(self, i: int) -> dict[str, Any]: ...
@@ -143,3 +150,7 @@ class BatchEnv:
 def observation_fields() -> list[tuple[str, float, float, str]]: ...
 
 def env_defaults() -> dict[str, Any]: ...
+
+def sample_scenario(family: str, bit_generator: np.random.BitGenerator) -> _DrawnTuple: ...
+
+def scenario_ranges() -> dict[str, Any]: ...

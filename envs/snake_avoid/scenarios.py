@@ -22,6 +22,11 @@ mixed      one of the three families above, chosen uniformly
 =========  ==========================================================================
 
 The gait phase at the head is drawn from [0, 2 pi) in every family.
+
+The draws are made in the Rust core (`snake_core::scenarios`, where the ranges are defined), bit
+for bit what the Generator's own `uniform` and `integers` calls would draw, so the batched env,
+which draws each sub-env's next episode inside its parallel step, gives the same scenarios as
+single envs.
 """
 
 from __future__ import annotations
@@ -34,22 +39,24 @@ from typing import Any, Literal, Sequence
 
 import numpy as np
 
+from snake_avoid import _core
 from snake_avoid._core import InvalidParameterError
 
 FAMILIES = ("open", "corridor", "slalom", "mixed")
 Family = Literal["open", "corridor", "slalom", "mixed"]
 
-# Ranges of the families (documented in the module docstring).
-OBSTACLE_Y = (6.0, 9.0)
-OBSTACLE_X = (-1.4, 1.4)
-RECT_PROBABILITY = 0.6
-RECT_WIDTH = (0.3, 1.0)
-RECT_DEPTH = (0.3, 1.2)
-CIRCLE_RADIUS = (0.15, 0.5)
-CORRIDOR_WIDTH = (3.4, 4.2)
-SLALOM_COUNT = 3
-SLALOM_FIRST_Y = (6.0, 8.0)
-SLALOM_SPACING = (4.5, 6.5)
+# Ranges of the families (documented in the module docstring), as the core defines them.
+_RANGES = _core.scenario_ranges()
+OBSTACLE_Y: tuple[float, float] = _RANGES["obstacle_y"]
+OBSTACLE_X: tuple[float, float] = _RANGES["obstacle_x"]
+RECT_PROBABILITY: float = _RANGES["rect_probability"]
+RECT_WIDTH: tuple[float, float] = _RANGES["rect_width"]
+RECT_DEPTH: tuple[float, float] = _RANGES["rect_depth"]
+CIRCLE_RADIUS: tuple[float, float] = _RANGES["circle_radius"]
+CORRIDOR_WIDTH: tuple[float, float] = _RANGES["corridor_width"]
+SLALOM_COUNT: int = _RANGES["slalom_count"]
+SLALOM_FIRST_Y: tuple[float, float] = _RANGES["slalom_first_y"]
+SLALOM_SPACING: tuple[float, float] = _RANGES["slalom_spacing"]
 
 
 @dataclass(frozen=True)
@@ -158,81 +165,28 @@ class Scenario:
     def core(self) -> tuple[float | None, list[tuple[str, float, float, float, float]], float]:
         return self.corridor_width, [o.core() for o in self.obstacles], self.phase
 
+    @staticmethod
+    def from_drawn(drawn: tuple[str, float, float | None, list[tuple[str, float, float, float, float]]]) -> "Scenario":
+        """The scenario of a draw in the core: (family, phase, corridor_width, obstacle tuples of
+        `Obstacle.core`)."""
+        family, phase, width, obstacles = drawn
+        return Scenario(obstacles=tuple(Obstacle("rect", x, y, width=a, depth=b) if kind == "rect"
+                                        else Obstacle("circle", x, y, radius=a) for kind, x, y, a, b in obstacles),
+                        corridor_width=width, phase=phase, family=family)
+
     def finish_line(self, half_width: float) -> float:
         """The y the whole body must pass: the last obstacle's far edge plus the body half-width."""
         return max(o.y + o.half_extents()[1] for o in self.obstacles) + half_width
-
-
-class _Draws:
-    """The draws of `sample` from a Generator, bit for bit those of `rng.uniform(lo, hi)` (numpy
-    computes lo + (hi - lo) * random()) and `rng.integers(0, k)`, through the bit generator's C
-    functions (`bit_generator.ctypes`) at under half the cost of the Generator's scalar calls."""
-
-    __slots__ = ("_double", "_uint32", "_state")
-
-    def __init__(self, rng: np.random.Generator) -> None:
-        c = rng.bit_generator.ctypes
-        self._double, self._uint32, self._state = c.next_double, c.next_uint32, c.state
-
-    def random(self) -> float:
-        return self._double(self._state)
-
-    def uniform(self, bounds: tuple[float, float]) -> float:
-        lo, hi = bounds
-        return lo + (hi - lo) * self._double(self._state)
-
-    def integer_below(self, k: int) -> int:
-        """`rng.integers(0, k)` for 2 <= k < 2**32: numpy's Lemire rejection on 32-bit draws."""
-        assert 2 <= k < 2**32, k  # numpy takes other paths outside this range
-        m = self._uint32(self._state) * k
-        if m & 0xFFFFFFFF < k:
-            threshold = (0xFFFFFFFF - (k - 1)) % k
-            while m & 0xFFFFFFFF < threshold:
-                m = self._uint32(self._state) * k
-        return m >> 32
-
-
-def _obstacle(draws: _Draws, y: float, inside: float | None = None) -> Obstacle:
-    """One obstacle at height y; with `inside` = W/2 it lies wholly within the corridor."""
-    is_rect = draws.random() < RECT_PROBABILITY
-    if is_rect:
-        width, depth = draws.uniform(RECT_WIDTH), draws.uniform(RECT_DEPTH)
-        half = 0.5 * width
-    else:
-        radius = draws.uniform(CIRCLE_RADIUS)
-        half = radius
-    x = draws.uniform(OBSTACLE_X if inside is None else (-inside + half, inside - half))
-    if is_rect:
-        return Obstacle("rect", x, float(y), width=width, depth=depth)
-    return Obstacle("circle", x, float(y), radius=radius)
 
 
 def sample(family: str, rng: np.random.Generator) -> Scenario:
     """Draw a scenario of `family` with `rng` (the env's np_random)."""
     if family not in FAMILIES:
         raise InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
-    with rng.bit_generator.lock:  # as the Generator's own calls do: the C functions skip it
-        return _sample(family, _Draws(rng))
-
-
-def _sample(family: str, draws: _Draws) -> Scenario:
-    """`sample` from its draws."""
-    if family == "mixed":
-        family = FAMILIES[draws.integer_below(3)]
-    phase = draws.uniform((0.0, 2.0 * math.pi))
-    width: float | None = None
-    if family == "open":
-        obstacles = [_obstacle(draws, draws.uniform(OBSTACLE_Y))]
-    elif family == "corridor":
-        width = draws.uniform(CORRIDOR_WIDTH)
-        obstacles = [_obstacle(draws, draws.uniform(OBSTACLE_Y), inside=0.5 * width)]
-    else:
-        y = draws.uniform(SLALOM_FIRST_Y)
-        obstacles = []
-        for _ in range(SLALOM_COUNT):
-            obstacles.append(_obstacle(draws, y))
-            y += draws.uniform(SLALOM_SPACING)
-    return Scenario(obstacles=tuple(obstacles), corridor_width=width, phase=phase, family=family)
+    if not isinstance(rng, np.random.Generator):
+        raise InvalidParameterError(f"invalid rng = {rng!r}: allowed a numpy Generator")
+    with rng.bit_generator.lock:  # as the Generator's own calls do: the core calls its C functions
+        return Scenario.from_drawn(_core.sample_scenario(family, rng.bit_generator))
 
 
 def draw_set(family: str, count: int, seed: int) -> list[Scenario]:

@@ -4,8 +4,9 @@ seed + i, exactly as N single environments reset with seeds seed, seed + 1, ...,
 gives the same trajectories as N single ones.
 
 Ended episodes restart inside the core's step (`BatchEnv.step_autoreset`, both autoreset
-modes), so a step is one call into Rust. For that, each sub-env's next scenario is drawn as soon
-as an episode starts and queued in the core; its generator still draws in episode order."""
+modes), so a step is one call into Rust: the core draws each new episode's scenario itself, from
+the sub-env's generator (numpy's PCG64, whose state `reset` hands over; `snake_core::scenarios`
+draws what `snake_avoid.scenarios.sample` draws)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,14 @@ from snake_avoid.env import RESET_OPTION_KEYS, action_space, check_family, core_
 from snake_avoid.scenarios import Scenario, sample
 
 AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
+
+
+def pcg64_state(rng: np.random.Generator) -> tuple[int, int, bool, int]:
+    """The state of `rng`'s PCG64 as `_core.BatchEnv.set_source` takes it."""
+    state = rng.bit_generator.state
+    if state["bit_generator"] != "PCG64":
+        raise _core.InvalidParameterError(f"invalid bit generator {state['bit_generator']}: allowed PCG64")
+    return state["state"]["state"], state["state"]["inc"], bool(state["has_uint32"]), state["uinteger"]
 
 
 class SnakeAvoidVectorEnv(VectorEnv):
@@ -82,12 +91,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
-        self._rngs = [np.random.default_rng(i) for i in range(num_envs)]
-        self.scenarios = [sample(f, np.random.default_rng(0)) for f in self.families]
-        #: Per sub-env, the scenario of its next episode, drawn ahead and queued in the core, which
-        #: restarts ended episodes itself. Each generator still draws its scenarios in episode order.
-        self._queued = list(self.scenarios)
-        self._core = _core.BatchEnv(self._config, [s.core() for s in self.scenarios], threads)
+        #: Per sub-env, the scenario of its current episode if the core did not draw it (a pinned
+        #: one, or the placeholder before the first reset).
+        self._given: list[Scenario] = [sample(f, np.random.default_rng(0)) for f in self.families]
+        self._core = _core.BatchEnv(self._config, [s.core() for s in self._given], threads)
         self._zeros = np.zeros((num_envs, 3))
         self._no_active = [False] * num_envs
         self._autoreset = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
@@ -97,10 +104,11 @@ class SnakeAvoidVectorEnv(VectorEnv):
         """Simulated seconds per env step."""
         return float(self._config["decision_steps"] * self._config["dt"])
 
-    def _queue_next(self, i: int) -> None:
-        """Draw sub-env i's next scenario and queue it in the core."""
-        self._queued[i] = sample(self.families[i], self._rngs[i])
-        self._core.queue_reset(i, self._queued[i].core())
+    @property
+    def scenarios(self) -> list[Scenario]:
+        """The scenario of each sub-env's current episode."""
+        return [self._given[i] if (d := self._core.drawn_scenario(i)) is None else Scenario.from_drawn(d)
+                for i in range(self.num_envs)]
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         if isinstance(seed, int) or seed is None:
@@ -117,26 +125,19 @@ class SnakeAvoidVectorEnv(VectorEnv):
         pinned = options.get("scenario")
         if pinned is not None:  # validated before anything changes
             pinned = [Scenario.from_dict(pinned[i] if isinstance(pinned, (list, tuple)) else pinned) for i in range(self.num_envs)]
-        reseeded = [s is not None or not hasattr(self, "_seeded") for s in seeds]
         for i, s in enumerate(seeds):
-            if reseeded[i]:
-                self._rngs[i], _ = seeding.np_random(s)
+            if s is not None or not hasattr(self, "_seeded"):
+                self._core.set_source(i, self.families[i], pcg64_state(seeding.np_random(s)[0]))
         self._seeded = True
-        resets = []
-        for i in range(self.num_envs):
-            if not mask[i]:
-                resets.append(None)
-                continue
-            if reseeded[i]:
-                self._queued[i] = sample(self.families[i], self._rngs[i])
-            self.scenarios[i] = self._queued[i] if pinned is None else pinned[i]
-            resets.append(self.scenarios[i].core())
-        obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
+        # A pinned episode draws nothing: the generator's next scenario is the next episode's.
+        resets: list[Any] = [None] * self.num_envs
         for i in np.flatnonzero(mask).tolist():
             if pinned is None:
-                self._queue_next(i)
-            elif reseeded[i]:  # a pinned episode leaves the drawn scenario for the next one
-                self._core.queue_reset(i, self._queued[i].core())
+                resets[i] = "draw"
+            else:
+                self._given[i] = pinned[i]
+                resets[i] = pinned[i].core()
+        obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
         return obs, {"clearance": info["min_clearance"]}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
@@ -145,12 +146,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
         # The core checks the actions' shape and finiteness before it changes anything.
         obs, rewards, terminated, truncated, restarted, final_obs, info = self._core.step_autoreset(
             np.asarray(actions, dtype=np.float64), self._autoreset, self.max_episode_steps)
-        if restarted.any():
-            self._started_queued(np.flatnonzero(restarted).tolist())
-            if self._autoreset == "same_step":
-                # The step's info is the final step's for every sub-env: final_info holds the same arrays.
-                info["final_info"] = dict(info)
-                info["final_obs"] = final_obs
+        if self._autoreset == "same_step" and restarted.any():
+            # The step's info is the final step's for every sub-env: final_info holds the same arrays.
+            info["final_info"] = dict(info)
+            info["final_obs"] = final_obs
         return obs, rewards, terminated, truncated, info
 
     def step_sb3(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
@@ -161,15 +160,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
             raise _core.InvalidParameterError(f"invalid autoreset_mode = {self.metadata['autoreset_mode']} for step_sb3: allowed SAME_STEP")
         if not hasattr(self, "_seeded"):
             raise ResetNeeded("SnakeAvoidVectorEnv.step_sb3() called before reset()")
-        obs, rewards, dones, restarted, infos = self._core.step_sb3(np.asarray(actions, dtype=np.float64), self.max_episode_steps)
-        self._started_queued(restarted)
-        return obs, rewards, dones, infos
-
-    def _started_queued(self, indices: list[int]) -> None:
-        """The sub-envs `indices` started their queued episodes: queue the next ones."""
-        for i in indices:
-            self.scenarios[i] = self._queued[i]
-            self._queue_next(i)
+        return self._core.step_sb3(np.asarray(actions, dtype=np.float64), self.max_episode_steps)
 
     def episode_stats(self, i: int) -> dict[str, Any]:
         """Totals of sub-env i's current (or just ended) episode."""

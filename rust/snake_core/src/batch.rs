@@ -2,13 +2,15 @@
 //! same code as a single one, so a batch reproduces single environments bit for bit.
 //!
 //! Two ways to step: [`BatchEnv::step`] runs one explicit [`Command`] per environment, and
-//! [`BatchEnv::step_autoreset`] steps every environment and restarts those whose episode ended
-//! in the scenario queued for them ([`BatchEnv::queue_reset`]), in Gymnasium's two autoreset
-//! modes, all in one parallel pass.
+//! [`BatchEnv::step_autoreset`] steps every environment and restarts those whose episode ended,
+//! in Gymnasium's two autoreset modes, all in one parallel pass. An environment draws the
+//! scenario of each new episode from its own [`ScenarioSource`] ([`BatchEnv::set_source`]),
+//! inside the parallel pass.
 
 use crate::env::{Env, EpisodeTotals, StepInfo, OBS_DIM};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
+use crate::scenarios::{sample, DrawnScenario, Family, Pcg64};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -20,13 +22,44 @@ pub enum Command {
     Step([f64; 3]),
     /// Start a new episode in this scenario with this gait phase (the action is ignored).
     Reset(Scenario, f64),
+    /// Start a new episode in a scenario drawn from the env's source (the action is ignored).
+    Restart,
     /// Leave the environment as it is; only observe it.
     Observe,
 }
 
-/// One environment's share of a batch step: the env, its command, its observation row (if
-/// observed) and its step info.
-type Job<'a> = (((&'a mut Env, &'a Command), Option<&'a mut [f32]>), &'a mut StepInfo);
+/// One environment's share of a batch step: the env, its episodes' source, its command, its
+/// observation row (if observed) and its step info.
+type Job<'a> = ((((&'a mut Env, &'a mut Episodes), &'a Command), Option<&'a mut [f32]>), &'a mut StepInfo);
+
+/// Where an environment's episodes come from: its scenario family and its generator (numpy's
+/// PCG64, so a batch draws what single environments seeded alike draw).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScenarioSource {
+    pub family: Family,
+    pub rng: Pcg64,
+}
+
+/// One environment's episodes: its source, the drawn scenario of its current episode, and
+/// whether `Autoreset::NextStep` restarts it at the next step.
+#[derive(Debug, Clone, Default)]
+struct Episodes {
+    source: Option<ScenarioSource>,
+    /// None when the episode's scenario was given (`Command::Reset`), not drawn.
+    drawn: Option<DrawnScenario>,
+    restart_due: bool,
+}
+
+impl Episodes {
+    /// Start a new episode of `env` in a scenario drawn from the source.
+    fn restart(&mut self, env: &mut Env) -> SimResult<()> {
+        let source = self.source.as_mut().expect("checked: every restarting env has a source");
+        let drawn = sample(source.family, &mut source.rng);
+        env.reset(Some(drawn.scenario()), drawn.phase)?;
+        self.drawn = Some(drawn);
+        Ok(())
+    }
+}
 
 /// When [`BatchEnv::step_autoreset`] restarts an environment whose episode ended (terminated,
 /// or truncated at `max_episode_steps`): Gymnasium's `AutoresetMode`s.
@@ -46,7 +79,7 @@ pub struct Outcome {
     pub info: StepInfo,
     /// The episode reached `max_episode_steps` without terminating.
     pub truncated: bool,
-    /// The env started a new episode in its queued scenario during this step.
+    /// The env started a new episode, drawn from its source, during this step.
     pub restarted: bool,
     pub totals: EpisodeTotals,
 }
@@ -57,10 +90,7 @@ pub struct BatchEnv {
     pool: Option<rayon::ThreadPool>,
     /// Raised when a step begins: tells the pool's threads to stop idling awake (see `run`).
     step_begun: Arc<AtomicBool>,
-    /// Per env, the scenario and gait phase of its next episode under autoreset.
-    queued: Vec<Option<(Scenario, f64)>>,
-    /// Per env, its episode ended and `Autoreset::NextStep` restarts it at the next step.
-    restart_due: Vec<bool>,
+    episodes: Vec<Episodes>,
 }
 
 /// How long the pool's threads stay awake after a step, waiting for the next one: a sleeping
@@ -89,13 +119,7 @@ impl BatchEnv {
                 allowed: "a number of threads the OS can start".into(),
             })?;
         let n = envs.len();
-        Ok(Self {
-            envs,
-            pool,
-            step_begun: Arc::new(AtomicBool::new(false)),
-            queued: vec![None; n],
-            restart_due: vec![false; n],
-        })
+        Ok(Self { envs, pool, step_begun: Arc::new(AtomicBool::new(false)), episodes: vec![Episodes::default(); n] })
     }
 
     pub fn len(&self) -> usize {
@@ -109,6 +133,32 @@ impl BatchEnv {
     }
     pub fn env_mut(&mut self, i: usize) -> &mut Env {
         &mut self.envs[i]
+    }
+
+    /// Env `i` draws the scenarios of its next episodes from `source` (replacing any before).
+    /// Set one for every env before autoreset steps or `Command::Restart`.
+    pub fn set_source(&mut self, i: usize, source: ScenarioSource) {
+        self.episodes[i].source = Some(source);
+    }
+    pub fn source(&self, i: usize) -> Option<&ScenarioSource> {
+        self.episodes[i].source.as_ref()
+    }
+    /// The scenario of env `i`'s current episode if it was drawn from its source (None if it
+    /// was given by `Command::Reset` or at construction).
+    pub fn drawn_scenario(&self, i: usize) -> Option<&DrawnScenario> {
+        self.episodes[i].drawn.as_ref()
+    }
+
+    /// The first env without a source among those `needs` one, as the error of a refused step.
+    fn check_sources(&self, needs: impl Fn(usize) -> bool) -> SimResult<()> {
+        match (0..self.envs.len()).find(|&i| needs(i) && self.episodes[i].source.is_none()) {
+            None => Ok(()),
+            Some(i) => Err(SimError::InvalidParam {
+                name: "scenario source",
+                value: format!("none for env {i}"),
+                allowed: "a source set for every env that restarts (set_source)".into(),
+            }),
+        }
     }
 
     /// Run one command per environment, writing observations (len x OBS_DIM) and step infos.
@@ -145,15 +195,19 @@ impl BatchEnv {
                 check_action(a)?;
             }
         }
-        for (due, c) in self.restart_due.iter_mut().zip(commands) {
-            *due &= matches!(c, Command::Observe);
-        }
-        let work = |(((env, command), obs), info): Job| {
+        self.check_sources(|i| matches!(commands[i], Command::Restart))?;
+        let work = |((((env, episodes), command), obs), info): Job| {
+            episodes.restart_due &= matches!(command, Command::Observe);
             let result = match command {
                 Command::Step(a) => env.step(*a).map(|i| *info = i),
                 Command::Reset(scenario, phase) => {
                     *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
+                    episodes.drawn = None;
                     env.reset(Some(scenario.clone()), *phase)
+                }
+                Command::Restart => {
+                    *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
+                    episodes.restart(env)
                 }
                 Command::Observe => {
                     *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
@@ -165,22 +219,15 @@ impl BatchEnv {
             }
             result
         };
-        let jobs = self.envs.iter_mut().zip(commands).zip(obs).zip(infos.iter_mut());
+        let jobs = self.envs.iter_mut().zip(self.episodes.iter_mut()).zip(commands).zip(obs).zip(infos.iter_mut());
         for_each_parallel(self.pool.as_ref(), &self.step_begun, jobs, work)
     }
 
-    /// The scenario and gait phase env `i` starts its next episode in when `step_autoreset`
-    /// restarts it (replacing any queued before). Queue one for every env before autoreset steps.
-    pub fn queue_reset(&mut self, i: usize, scenario: Scenario, phase: f64) {
-        self.queued[i] = Some((scenario, phase));
-    }
-
-    /// Step every env with its action (N x 3); an env whose episode ends is restarted in its
-    /// queued scenario as `mode` says. Writes observations (N x OBS_DIM), for the envs that
-    /// ended in a `SameStep` step their final observations into the same rows of `final_obs`
-    /// (the other rows are left as they are), and one outcome per env. Checked first, with
-    /// nothing changed on error: finite actions, and a queued scenario for every env that may
-    /// restart.
+    /// Step every env with its action (N x 3); an env whose episode ends is restarted, in a
+    /// scenario drawn from its source, as `mode` says. Writes observations (N x OBS_DIM), for
+    /// the envs that ended in a `SameStep` step their final observations into the same rows of
+    /// `final_obs` (the other rows are left as they are), and one outcome per env. Checked first,
+    /// with nothing changed on error: finite actions, and a source for every env.
     pub fn step_autoreset(
         &mut self,
         actions: &[[f64; 3]],
@@ -197,22 +244,12 @@ impl BatchEnv {
         for a in actions {
             check_action(a)?;
         }
-        if let Some(i) = self.queued.iter().position(Option::is_none) {
-            return Err(SimError::InvalidParam {
-                name: "queued scenario",
-                value: format!("none for env {i}"),
-                allowed: "a scenario queued for every env (queue_reset)".into(),
-            });
-        }
-        let restart = |env: &mut Env, queued: &mut Option<(Scenario, f64)>| {
-            let (scenario, phase) = queued.take().expect("checked above");
-            env.reset(Some(scenario), phase)
-        };
-        let work = |((((((env, action), queued), due), row), final_row), out): AutoresetJob| -> SimResult<()> {
-            if *due {
+        self.check_sources(|_| true)?;
+        let work = |(((((env, action), episodes), row), final_row), out): AutoresetJob| -> SimResult<()> {
+            if episodes.restart_due {
                 // NextStep: this step only restarts the env.
-                restart(env, queued)?;
-                *due = false;
+                episodes.restart(env)?;
+                episodes.restart_due = false;
                 env.observe(row);
                 *out = Outcome {
                     info: StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() },
@@ -229,10 +266,10 @@ impl BatchEnv {
             match mode {
                 Autoreset::SameStep if ended => {
                     env.observe(final_row);
-                    restart(env, queued)?;
+                    episodes.restart(env)?;
                     out.restarted = true;
                 }
-                Autoreset::NextStep => *due = ended,
+                Autoreset::NextStep => episodes.restart_due = ended,
                 Autoreset::SameStep => {}
             }
             env.observe(row);
@@ -242,8 +279,7 @@ impl BatchEnv {
             .envs
             .iter_mut()
             .zip(actions)
-            .zip(self.queued.iter_mut())
-            .zip(self.restart_due.iter_mut())
+            .zip(self.episodes.iter_mut())
             .zip(obs.chunks_mut(OBS_DIM))
             .zip(final_obs.chunks_mut(OBS_DIM))
             .zip(outcomes.iter_mut());
@@ -252,10 +288,8 @@ impl BatchEnv {
 }
 
 /// One environment's share of an autoreset step.
-type AutoresetJob<'a> = (
-    (((((&'a mut Env, &'a [f64; 3]), &'a mut Option<(Scenario, f64)>), &'a mut bool), &'a mut [f32]), &'a mut [f32]),
-    &'a mut Outcome,
-);
+type AutoresetJob<'a> =
+    (((((&'a mut Env, &'a [f64; 3]), &'a mut Episodes), &'a mut [f32]), &'a mut [f32]), &'a mut Outcome);
 
 fn check_action(a: &[f64; 3]) -> SimResult<()> {
     if a.iter().all(|x| x.is_finite()) {
@@ -393,8 +427,12 @@ mod tests {
         Env::new(EnvConfig::default(), scenario(x), 0.3).expect("env")
     }
 
+    fn source(seed: u128) -> ScenarioSource {
+        ScenarioSource { family: Family::Mixed, rng: Pcg64::from_numpy_state(seed, 2 * seed + 1, false, 0) }
+    }
+
     /// Same-step autoreset on two threads against one env stepped and reset by hand: truncation
-    /// after 3 steps, the final observation, the restart in the queued scenario.
+    /// after 3 steps, the final observation, the restart in a scenario drawn from the source.
     #[test]
     fn same_step_autoreset_matches_a_single_env_reset_by_hand() {
         let mut batch = BatchEnv::new(vec![env(1.5), env(-1.5)], 2).expect("batch");
@@ -404,7 +442,7 @@ mod tests {
         let mut outcomes = vec![Outcome::default(); 2];
         let (mut expected, mut expected_final) = (vec![0.0f32; OBS_DIM], vec![0.0f32; OBS_DIM]);
         for i in 0..2 {
-            batch.queue_reset(i, scenario(0.7), 1.1);
+            batch.set_source(i, source(7 + i as u128));
         }
         for step in 1..=3u64 {
             batch
@@ -416,11 +454,16 @@ mod tests {
             assert_eq!((outcomes[0].truncated, outcomes[0].restarted), (step == 3, step == 3));
         }
         single.observe(&mut expected_final);
-        single.reset(Some(scenario(0.7)), 1.1).expect("reset");
+        let drawn = sample(Family::Mixed, &mut source(7).rng);
+        single.reset(Some(drawn.scenario()), drawn.phase).expect("reset");
         single.observe(&mut expected);
         assert_eq!(&final_obs[..OBS_DIM], &expected_final[..]);
         assert_eq!(&obs[..OBS_DIM], &expected[..]);
-        assert_eq!(batch.envs()[0].scenario(), &scenario(0.7));
+        assert_eq!(batch.envs()[0].scenario(), &drawn.scenario());
+        assert_eq!(batch.drawn_scenario(0), Some(&drawn));
+        let mut rng = source(7).rng;
+        sample(Family::Mixed, &mut rng);
+        assert_eq!(batch.source(0).map(|s| &s.rng), Some(&rng), "one draw, from env 0's own generator");
         assert_eq!(batch.envs()[0].stats().steps, 0);
     }
 
@@ -457,11 +500,11 @@ mod tests {
         }
     }
 
-    /// A restart needs a queued scenario: without one the step is refused and nothing changes.
+    /// A restart needs a scenario source: without one the step is refused and nothing changes.
     #[test]
-    fn autoreset_without_a_queued_scenario_is_refused_unchanged() {
+    fn autoreset_without_a_scenario_source_is_refused_unchanged() {
         let mut batch = BatchEnv::new(vec![env(1.5), env(-1.5)], 1).expect("batch");
-        batch.queue_reset(0, scenario(0.7), 1.1);
+        batch.set_source(0, source(3));
         let (mut obs, mut final_obs) = (vec![0.0f32; 2 * OBS_DIM], vec![0.0f32; 2 * OBS_DIM]);
         let mut outcomes = vec![Outcome::default(); 2];
         let result = batch.step_autoreset(
@@ -472,7 +515,11 @@ mod tests {
             &mut final_obs,
             &mut outcomes,
         );
-        assert!(matches!(result, Err(SimError::InvalidParam { name: "queued scenario", .. })), "{result:?}");
+        assert!(matches!(result, Err(SimError::InvalidParam { name: "scenario source", .. })), "{result:?}");
+        let mut infos = vec![StepInfo::default(); 2];
+        let result = batch.step(&[Command::Observe, Command::Restart], &mut obs, &mut infos);
+        assert!(matches!(result, Err(SimError::InvalidParam { name: "scenario source", .. })), "{result:?}");
         assert!(batch.envs().iter().all(|e| e.stats().steps == 0));
+        assert_eq!(batch.source(0), Some(&source(3)), "nothing drawn");
     }
 }

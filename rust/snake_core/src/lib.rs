@@ -12,6 +12,7 @@
 //! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics.
 //! - [`geometry`]: capsules, obstacles, walls, clearance.
 //! - [`env`], [`batch`]: the environment step and its rayon-parallel batch.
+//! - [`scenarios`]: the scenario families and their draws (bit for bit numpy's).
 //! - [`render`]: frames drawn with tiny-skia.
 
 pub mod batch;
@@ -23,6 +24,7 @@ pub mod fastmath;
 pub mod geometry;
 pub mod params;
 pub mod render;
+pub mod scenarios;
 pub mod sim;
 pub mod steady;
 pub mod trace;

@@ -8,14 +8,17 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyArithmeticError, PyValueError};
 use pyo3::intern;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
-use snake_core::batch::{Autoreset, BatchEnv as CoreBatch, Command, Outcome};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyCapsule, PyCapsuleMethods, PyDict, PyList, PyString, PyTuple};
+use snake_core::batch::{Autoreset, BatchEnv as CoreBatch, Command, Outcome, ScenarioSource};
 use snake_core::env::{observation_layout, Env as CoreEnv, EnvConfig, EpisodeTotals, StepInfo, OBS_DIM};
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::render::render_rgb;
+use snake_core::scenarios::{self, DrawnScenario, Family, Pcg64, RawDraws};
 use snake_core::{
     ControllerParams, Gait, Infeasible, IntegrationParams, RobotParams, SimError, Simulator as CoreSim, SwitchRule,
 };
+use std::ffi::c_void;
 
 create_exception!(
     snake_avoid._core,
@@ -305,6 +308,85 @@ fn scenario_from(corridor_width: Option<f64>, obstacles: Vec<(String, f64, f64, 
     Scenario::new(corridor_width.map(|w| 0.5 * w), obstacles).map_err(to_py)
 }
 
+/// numpy's C interface to a bit generator (`bitgen_t` of numpy/random/bitgen.h), the pointer in
+/// `BitGenerator.capsule`.
+#[repr(C)]
+struct NumpyBitGen {
+    state: *mut c_void,
+    next_uint64: unsafe extern "C" fn(*mut c_void) -> u64,
+    next_uint32: unsafe extern "C" fn(*mut c_void) -> u32,
+    next_double: unsafe extern "C" fn(*mut c_void) -> f64,
+    next_raw: unsafe extern "C" fn(*mut c_void) -> u64,
+}
+
+/// Raw draws from a numpy bit generator, through its C functions.
+struct NumpyDraws<'a>(&'a NumpyBitGen);
+
+impl RawDraws for NumpyDraws<'_> {
+    fn next_double(&mut self) -> f64 {
+        // SAFETY: numpy's own function on its own state; the caller holds the GIL and keeps the
+        // bit generator alive (see `sample_scenario`).
+        unsafe { (self.0.next_double)(self.0.state) }
+    }
+    fn next_u32(&mut self) -> u32 {
+        // SAFETY: as in next_double.
+        unsafe { (self.0.next_uint32)(self.0.state) }
+    }
+}
+
+/// A drawn scenario as Python builds `Scenario` from it: (family, phase, corridor_width or
+/// None, [(kind, x, y, a, b)] in the order drawn), the obstacle tuples as `scenario_from` takes.
+type DrawnTuple = (&'static str, f64, Option<f64>, Vec<ObstacleTuple>);
+
+fn drawn_tuple(d: &DrawnScenario) -> DrawnTuple {
+    let obstacles = d
+        .obstacles
+        .iter()
+        .map(|o| match o.shape {
+            Shape::Rect { width, depth } => ("rect".to_string(), o.center[0], o.center[1], width, depth),
+            Shape::Circle { radius } => ("circle".to_string(), o.center[0], o.center[1], radius, 0.0),
+        })
+        .collect();
+    (d.family.name(), d.phase, d.corridor_width, obstacles)
+}
+
+fn family_from(name: &str) -> PyResult<Family> {
+    Family::from_name(name).map_err(to_py)
+}
+
+/// Draw a scenario of `family` with numpy's `bit_generator` (the caller holds its lock), as a
+/// drawn tuple (see `DrawnTuple`).
+#[pyfunction]
+fn sample_scenario(family: &str, bit_generator: &Bound<'_, PyAny>) -> PyResult<DrawnTuple> {
+    let family = family_from(family)?;
+    let capsule = bit_generator
+        .getattr(intern!(bit_generator.py(), "capsule"))
+        .ok()
+        .and_then(|c| c.cast_into::<PyCapsule>().ok())
+        .ok_or_else(|| invalid("bit_generator", bit_generator, "a numpy BitGenerator (Generator.bit_generator)"))?;
+    let bitgen = capsule.pointer_checked(Some(c"BitGenerator"))?;
+    // SAFETY: a capsule named "BitGenerator" holds numpy's bitgen_t, valid while the bit
+    // generator lives: `bit_generator` is borrowed for this call, which runs no Python code.
+    let bitgen = unsafe { &*bitgen.as_ptr().cast::<NumpyBitGen>() };
+    Ok(drawn_tuple(&scenarios::sample(family, &mut NumpyDraws(bitgen))))
+}
+
+/// The ranges the scenario families draw from: {name: (low, high)}, with `rect_probability`
+/// and `slalom_count`.
+#[pyfunction]
+fn scenario_ranges(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    for (name, range) in scenarios::RANGES {
+        d.set_item(name, range)?;
+    }
+    d.set_item("rect_probability", scenarios::RECT_PROBABILITY)?;
+    d.set_item("slalom_count", scenarios::SLALOM_COUNT)?;
+    Ok(d)
+}
+
+/// numpy's `PCG64.state` as (state, inc, has_uint32, uinteger).
+type Pcg64State = (u128, u128, bool, u32);
+
 /// A real-valued SnakeAvoid-v0 argument: its name and where it lives in EnvConfig.
 type RealField = (&'static str, fn(&mut EnvConfig) -> &mut f64);
 
@@ -394,90 +476,126 @@ fn env_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 
 /// The info of a step of `env`: the step's entries, then the episode totals.
 fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
+    let keys = info_keys(py);
     let d = PyDict::new(py);
-    for (k, v) in info_fields(i) {
-        d.set_item(k, v)?;
+    for (k, v) in keys.fields.iter().zip(info_fields(i)) {
+        d.set_item(k.bind(py), v)?;
     }
-    for (k, v) in info_flags(i) {
-        d.set_item(k, v)?;
+    for (k, v) in keys.flags.iter().zip(info_flags(i)) {
+        d.set_item(k.bind(py), v)?;
     }
-    d.set_item("clearance", i.min_clearance)?;
+    d.set_item(intern!(py, "clearance"), i.min_clearance)?;
     let totals = env.totals();
-    d.set_item("switches", totals.switches)?;
-    for (k, v) in episode_totals(&totals) {
-        d.set_item(k, v)?;
+    d.set_item(intern!(py, "switches"), totals.switches)?;
+    for (k, v) in keys.totals.iter().zip(episode_totals(&totals)) {
+        d.set_item(k.bind(py), v)?;
     }
     Ok(d)
 }
 
-/// Episode totals that every step's info carries (besides `switches`).
-fn episode_totals(t: &EpisodeTotals) -> [(&'static str, f64); 4] {
+const FIELD_KEYS: [&str; 9] = [
+    "reward_progress",
+    "reward_contact",
+    "reward_axis",
+    "reward_path",
+    "reward_energy",
+    "reward_success",
+    "reward_clearance",
+    "reward_axis_peak",
+    "min_clearance",
+];
+
+fn info_fields(i: &StepInfo) -> [f64; 9] {
     [
-        ("energy", t.energy),
-        ("episode_min_clearance", t.min_clearance),
-        ("axis_offset", t.axis_offset),
-        ("extra_path", t.extra_path),
+        i.reward_progress,
+        i.reward_contact,
+        i.reward_axis,
+        i.reward_path,
+        i.reward_energy,
+        i.reward_success,
+        i.reward_clearance,
+        i.reward_axis_peak,
+        i.min_clearance,
     ]
+}
+
+const FLAG_KEYS: [&str; 8] = [
+    "contact",
+    "obstacle_contact",
+    "wall_contact",
+    "switch_requested",
+    "switch_deferred",
+    "is_success",
+    "numerical_failure",
+    "terminated",
+];
+
+fn info_flags(i: &StepInfo) -> [bool; 8] {
+    [
+        i.contact,
+        i.obstacle_contact,
+        i.wall_contact,
+        i.switch_requested,
+        i.switch_deferred,
+        i.is_success,
+        i.numerical_failure,
+        i.terminated,
+    ]
+}
+
+/// Episode totals that every step's info carries (besides `switches`).
+const TOTAL_KEYS: [&str; 4] = ["energy", "episode_min_clearance", "axis_offset", "extra_path"];
+
+fn episode_totals(t: &EpisodeTotals) -> [f64; 4] {
+    [t.energy, t.min_clearance, t.axis_offset, t.extra_path]
+}
+
+/// The info keys as Python strings, made once (a step's info dicts then make no strings).
+struct InfoKeys {
+    fields: [Py<PyString>; 9],
+    flags: [Py<PyString>; 8],
+    totals: [Py<PyString>; 4],
+}
+
+fn info_keys(py: Python<'_>) -> &InfoKeys {
+    static KEYS: PyOnceLock<InfoKeys> = PyOnceLock::new();
+    KEYS.get_or_init(py, || {
+        let intern = |k: &str| PyString::intern(py, k).unbind();
+        InfoKeys { fields: FIELD_KEYS.map(intern), flags: FLAG_KEYS.map(intern), totals: TOTAL_KEYS.map(intern) }
+    })
 }
 
 /// A batch step's info: a dict of arrays (one entry per env) with the keys of `info_dict`.
 fn info_columns<'py>(py: Python<'py>, infos: &[StepInfo], totals: &[EpisodeTotals]) -> PyResult<Bound<'py, PyDict>> {
+    let keys = info_keys(py);
     let info = PyDict::new(py);
-    set_columns(py, &info, infos.iter().map(info_fields))?;
-    set_columns(py, &info, infos.iter().map(info_flags))?;
-    info.set_item("clearance", info.get_item("min_clearance")?)?;
-    set_columns(py, &info, totals.iter().map(|t| [("switches", t.switches)]))?;
-    set_columns(py, &info, totals.iter().map(episode_totals))?;
+    set_columns(py, &info, &keys.fields, infos.iter().map(info_fields))?;
+    set_columns(py, &info, &keys.flags, infos.iter().map(info_flags))?;
+    info.set_item(intern!(py, "clearance"), info.get_item(keys.fields[8].bind(py))?)?;
+    let switches: Vec<u64> = totals.iter().map(|t| t.switches).collect();
+    info.set_item(intern!(py, "switches"), PyArray1::from_slice(py, &switches))?;
+    set_columns(py, &info, &keys.totals, totals.iter().map(episode_totals))?;
     Ok(info)
 }
 
-/// Set `info[name]` to the array of every env's value of `name`, one pass over the envs' rows
-/// of (name, value) pairs (the names are the same in every row).
+/// Set `info[keys[k]]` to the array of every env's k-th value, one pass over the envs' rows.
 fn set_columns<'py, T: numpy::Element + Copy, const K: usize>(
     py: Python<'py>,
     info: &Bound<'py, PyDict>,
-    rows: impl ExactSizeIterator<Item = [(&'static str, T); K]>,
+    keys: &[Py<PyString>; K],
+    rows: impl ExactSizeIterator<Item = [T; K]>,
 ) -> PyResult<()> {
     let n = rows.len();
-    let mut names = [""; K];
     let mut columns: [Vec<T>; K] = std::array::from_fn(|_| Vec::with_capacity(n));
     for row in rows {
-        for ((name, value), (slot, column)) in row.into_iter().zip(names.iter_mut().zip(&mut columns)) {
-            *slot = name;
+        for (value, column) in row.into_iter().zip(&mut columns) {
             column.push(value);
         }
     }
-    for (name, column) in names.into_iter().zip(columns) {
-        info.set_item(name, column.into_pyarray(py))?;
+    for (key, column) in keys.iter().zip(columns) {
+        info.set_item(key.bind(py), PyArray1::from_slice(py, &column))?;
     }
     Ok(())
-}
-
-fn info_fields(i: &StepInfo) -> [(&'static str, f64); 9] {
-    [
-        ("reward_progress", i.reward_progress),
-        ("reward_contact", i.reward_contact),
-        ("reward_axis", i.reward_axis),
-        ("reward_path", i.reward_path),
-        ("reward_energy", i.reward_energy),
-        ("reward_success", i.reward_success),
-        ("reward_clearance", i.reward_clearance),
-        ("reward_axis_peak", i.reward_axis_peak),
-        ("min_clearance", i.min_clearance),
-    ]
-}
-
-fn info_flags(i: &StepInfo) -> [(&'static str, bool); 8] {
-    [
-        ("contact", i.contact),
-        ("obstacle_contact", i.obstacle_contact),
-        ("wall_contact", i.wall_contact),
-        ("switch_requested", i.switch_requested),
-        ("switch_deferred", i.switch_deferred),
-        ("is_success", i.is_success),
-        ("numerical_failure", i.numerical_failure),
-        ("terminated", i.terminated),
-    ]
 }
 
 fn stats_dict<'py>(py: Python<'py>, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
@@ -514,7 +632,7 @@ type AutoresetStep<'py> = (
 );
 /// What `BatchEnv.step_sb3` returns: (obs, rewards, dones, restarted, infos).
 type Sb3Step<'py> =
-    (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>, Vec<usize>, Bound<'py, PyList>);
+    (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyList>);
 /// What `Env.step` returns: (observation, reward, terminated, info).
 type EnvStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>);
 
@@ -656,6 +774,14 @@ struct BatchEnv {
 
 type ResetSpec = (Option<f64>, Vec<ObstacleTuple>, f64);
 
+/// An entry of `resets` in `BatchEnv.step`: a reset spec, or "draw" (a scenario drawn from the
+/// env's source).
+#[derive(FromPyObject)]
+enum ResetArg {
+    Spec(ResetSpec),
+    Named(String),
+}
+
 /// `observe` of `BatchEnv.step`: every row or none (a bool), or the rows flagged (N bools).
 #[derive(FromPyObject)]
 enum Observe {
@@ -714,8 +840,9 @@ impl BatchEnv {
         self.batch.len()
     }
 
-    /// Step every environment: `actions` (N x 3); `resets[i]`, if not None, restarts env i in
-    /// that scenario instead; `active[i]` false leaves env i untouched (observed only). Returns (obs (N x D) float32, rewards (N,), terminated (N,), info)
+    /// Step every environment: `actions` (N x 3); `resets[i]`, if not None, restarts env i
+    /// instead, in that scenario (a reset spec) or in one drawn from its source ("draw");
+    /// `active[i]` false leaves env i untouched (observed only). Returns (obs (N x D) float32, rewards (N,), terminated (N,), info)
     /// with info a dict of arrays; with `observe` false obs is None (planners need no observation),
     /// with `observe` a list of N bools only those rows are written (the others read 0).
     #[allow(clippy::type_complexity)]
@@ -724,7 +851,7 @@ impl BatchEnv {
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f64>,
-        resets: Vec<Option<ResetSpec>>,
+        resets: Vec<Option<ResetArg>>,
         active: Vec<bool>,
         observe: Observe,
     ) -> PyResult<(
@@ -748,7 +875,9 @@ impl BatchEnv {
         let mut commands = Vec::with_capacity(n);
         for (i, r) in resets.into_iter().enumerate() {
             commands.push(match r {
-                Some((cw, obs, phase)) => Command::Reset(scenario_from(cw, obs)?, phase),
+                Some(ResetArg::Spec((cw, obs, phase))) => Command::Reset(scenario_from(cw, obs)?, phase),
+                Some(ResetArg::Named(name)) if name == "draw" => Command::Restart,
+                Some(ResetArg::Named(name)) => return Err(invalid("resets[i]", name, "None, a reset spec or 'draw'")),
                 None if active[i] => Command::Step([a[[i, 0]], a[[i, 1]], a[[i, 2]]]),
                 None => Command::Observe,
             });
@@ -776,19 +905,31 @@ impl BatchEnv {
         Ok((obs, rewards.into_pyarray(py), terminated.into_pyarray(py), info))
     }
 
-    /// Set the scenario env `i` restarts in when `step_autoreset` ends its episode (a reset spec
-    /// as in `resets` of `step`).
-    fn queue_reset(&mut self, i: usize, spec: ResetSpec) -> PyResult<()> {
-        if i >= self.batch.len() {
-            return Err(invalid("i", i, &format!("[0, {})", self.batch.len())));
-        }
-        let (cw, obstacles, phase) = spec;
-        self.batch.queue_reset(i, scenario_from(cw, obstacles)?, phase);
+    /// Env `i` draws its next episodes' scenarios from `family` with numpy's PCG64 in `state`
+    /// ((state, inc, has_uint32, uinteger) of `PCG64.state`), continuing that stream.
+    fn set_source(&mut self, i: usize, family: &str, state: Pcg64State) -> PyResult<()> {
+        self.env(i)?;
+        let family = family_from(family)?;
+        let (s, inc, has_uint32, uinteger) = state;
+        self.batch.set_source(i, ScenarioSource { family, rng: Pcg64::from_numpy_state(s, inc, has_uint32, uinteger) });
         Ok(())
     }
 
+    /// The PCG64 state of env i's source (as `set_source` takes it), or None without one.
+    fn source_state(&self, i: usize) -> PyResult<Option<Pcg64State>> {
+        self.env(i)?;
+        Ok(self.batch.source(i).map(|s| s.rng.numpy_state()))
+    }
+
+    /// The scenario of env i's current episode as a drawn tuple (family, phase, corridor_width,
+    /// obstacles), or None if it was not drawn from the source.
+    fn drawn_scenario(&self, i: usize) -> PyResult<Option<DrawnTuple>> {
+        self.env(i)?;
+        Ok(self.batch.drawn_scenario(i).map(drawn_tuple))
+    }
+
     /// Step every env with `actions` (N x 3), restarting those whose episode ends (terminated,
-    /// or truncated at `max_episode_steps`) in their queued scenario, in autoreset `mode`
+    /// or truncated at `max_episode_steps`) in a scenario drawn from their source, in autoreset `mode`
     /// ("next_step" or "same_step"). Returns (obs, rewards, terminated, truncated, restarted,
     /// final_obs, info): final_obs (N x D) holds the last observation of the envs that ended in a
     /// same-step restart (zeros elsewhere); info as in `step`, read before any restart.
@@ -825,7 +966,7 @@ impl BatchEnv {
 
     /// `step_autoreset` in "same_step" mode, returning what Stable-Baselines3's `VecEnv.step_wait`
     /// returns, built here rather than in Python: (obs (N x D) float32, rewards (N,) float32,
-    /// dones (N,), restarted (the indices of the envs restarted), infos). `infos[i]` is a dict of
+    /// dones (N,), infos). `infos[i]` is a dict of
     /// the step's is_success, contact, min_clearance, numerical_failure and the episode's
     /// switches and energy; for an env whose episode ended also terminal_observation (D,),
     /// TimeLimit.truncated and episode = {r: return, l: length}.
@@ -840,7 +981,6 @@ impl BatchEnv {
         let n = self.batch.len();
         let (obs, final_obs, outcomes) = self.run_autoreset(py, &actions, Autoreset::SameStep, max_episode_steps)?;
         let infos = PyList::empty(py);
-        let mut restarted = Vec::new();
         for (i, o) in outcomes.iter().enumerate() {
             let d = PyDict::new(py);
             d.set_item(intern!(py, "is_success"), o.info.is_success)?;
@@ -850,7 +990,6 @@ impl BatchEnv {
             d.set_item(intern!(py, "energy"), o.totals.energy)?;
             d.set_item(intern!(py, "numerical_failure"), o.info.numerical_failure)?;
             if o.restarted {
-                restarted.push(i);
                 let last = PyArray1::from_slice(py, &final_obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
                 d.set_item(intern!(py, "terminal_observation"), last)?;
                 d.set_item(intern!(py, "TimeLimit.truncated"), o.truncated)?;
@@ -865,7 +1004,6 @@ impl BatchEnv {
             Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py),
             outcomes.iter().map(|o| o.info.reward() as f32).collect::<Vec<f32>>().into_pyarray(py),
             outcomes.iter().map(|o| o.info.terminated || o.truncated).collect::<Vec<bool>>().into_pyarray(py),
-            restarted,
             infos,
         ))
     }
@@ -943,6 +1081,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<BatchEnv>()?;
     m.add_function(wrap_pyfunction!(observation_fields, m)?)?;
     m.add_function(wrap_pyfunction!(env_defaults, m)?)?;
+    m.add_function(wrap_pyfunction!(sample_scenario, m)?)?;
+    m.add_function(wrap_pyfunction!(scenario_ranges, m)?)?;
     m.add("InvalidParameterError", m.py().get_type::<InvalidParameterError>())?;
     m.add("InfeasibleSwitchError", m.py().get_type::<InfeasibleSwitchError>())?;
     m.add("NumericalError", m.py().get_type::<NumericalError>())?;
