@@ -11,7 +11,7 @@ use crate::env::{Env, EpisodeTotals, StepInfo, OBS_DIM};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
 use crate::scenarios::{sample, DrawnScenario, Family, Pcg64};
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -88,8 +88,9 @@ pub struct Outcome {
 pub struct BatchEnv {
     envs: Vec<Env>,
     pool: Option<rayon::ThreadPool>,
-    /// Raised when a step begins: tells the pool's threads to stop idling awake (see `run`).
-    step_begun: Arc<AtomicBool>,
+    /// Steps begun: tells the pool's threads waiting awake that the next one has (see
+    /// `for_each_parallel`).
+    step: Arc<AtomicU64>,
     episodes: Vec<Episodes>,
 }
 
@@ -119,7 +120,7 @@ impl BatchEnv {
                 allowed: "a number of threads the OS can start".into(),
             })?;
         let n = envs.len();
-        Ok(Self { envs, pool, step_begun: Arc::new(AtomicBool::new(false)), episodes: vec![Episodes::default(); n] })
+        Ok(Self { envs, pool, step: Arc::new(AtomicU64::new(0)), episodes: vec![Episodes::default(); n] })
     }
 
     pub fn len(&self) -> usize {
@@ -220,7 +221,7 @@ impl BatchEnv {
             result
         };
         let jobs = self.envs.iter_mut().zip(self.episodes.iter_mut()).zip(commands).zip(obs).zip(infos.iter_mut());
-        for_each_parallel(self.pool.as_ref(), &self.step_begun, jobs, work)
+        for_each_parallel(self.pool.as_ref(), &self.step, jobs, work)
     }
 
     /// Step every env with its action (N x 3); an env whose episode ends is restarted, in a
@@ -283,7 +284,7 @@ impl BatchEnv {
             .zip(obs.chunks_mut(OBS_DIM))
             .zip(final_obs.chunks_mut(OBS_DIM))
             .zip(outcomes.iter_mut());
-        for_each_parallel(self.pool.as_ref(), &self.step_begun, jobs, work)
+        for_each_parallel(self.pool.as_ref(), &self.step, jobs, work)
     }
 }
 
@@ -311,9 +312,12 @@ fn check_action(a: &[f64; 3]) -> SimResult<()> {
 /// half the environments between cores every step: 1.5x instead of 1.8x on 2 threads at N = 16,
 /// in Rust alone). A thread done with its block takes the last jobs of the others, from their
 /// back ends. A single job runs on the calling thread.
+///
+/// Between steps the pool's threads wait awake (see `STAY_AWAKE`) for the next one: `step` counts
+/// the steps begun, and a waiting thread stops when it changes.
 fn for_each_parallel<J: Send>(
     pool: Option<&rayon::ThreadPool>,
-    step_begun: &Arc<AtomicBool>,
+    step: &Arc<AtomicU64>,
     jobs: impl ExactSizeIterator<Item = J>,
     work: impl Fn(J) -> SimResult<()> + Sync,
 ) -> SimResult<()> {
@@ -325,13 +329,13 @@ fn for_each_parallel<J: Send>(
     let results: Vec<Mutex<SimResult<()>>> = jobs.iter().map(|_| Mutex::new(Ok(()))).collect();
     let threads = pool.current_num_threads() + 1;
     let blocks = Blocks::new(jobs.len(), threads);
-    let finished = AtomicUsize::new(0);
-    let run = |i: usize| {
-        let job = jobs[i].lock().expect("job slot").take().expect("each job is taken once");
-        *results[i].lock().expect("result slot") = work(job);
-        finished.fetch_add(1, Ordering::Release);
-    };
+    // Pool threads done with this step (their last act in it).
+    let done = AtomicUsize::new(0);
     let run_thread = |home: usize| {
+        let run = |i: usize| {
+            let job = jobs[i].lock().expect("job slot").take().expect("each job is taken once");
+            *results[i].lock().expect("result slot") = work(job);
+        };
         while let Some(i) = blocks.take(home, End::Front) {
             run(i);
         }
@@ -341,33 +345,35 @@ fn for_each_parallel<J: Send>(
             }
         }
     };
+    let this_step = step.load(Ordering::Acquire) + 1;
     pool.in_place_scope(|scope| {
         for home in 1..threads {
-            let run_thread = &run_thread;
-            scope.spawn(move |_| run_thread(home));
+            let (run_thread, done) = (&run_thread, &done);
+            scope.spawn(move |_| {
+                run_thread(home);
+                // Wait awake for the next step once this one is over: queued on this thread's own
+                // deque (no wake-up call), it runs as soon as the scope's job returns.
+                let step = Arc::clone(step);
+                rayon::spawn(move || {
+                    let start = Instant::now();
+                    while step.load(Ordering::Acquire) == this_step && start.elapsed() < STAY_AWAKE {
+                        std::thread::yield_now();
+                    }
+                });
+                done.fetch_add(1, Ordering::Release);
+            });
         }
-        // Only now, with the jobs queued: a pool thread that stops idling finds them at once
-        // (raised before the spawns, it sent the threads to sleep for ~25 us a step).
-        step_begun.store(true, Ordering::Release);
+        // Only now, with the jobs queued: a pool thread that stops waiting finds them at once
+        // (told before the spawns, it went to sleep for ~25 us a step).
+        step.store(this_step, Ordering::Release);
         run_thread(0);
-        // Wait for the other threads' last jobs awake (the scope's own wait sleeps, and waking
-        // takes as long as a job), for at most STAY_AWAKE.
+        // Wait for the pool threads awake, for at most STAY_AWAKE (the scope's own wait sleeps,
+        // and waking takes as long as a job).
         let start = Instant::now();
-        while finished.load(Ordering::Acquire) < jobs.len() && start.elapsed() < STAY_AWAKE {
+        while done.load(Ordering::Acquire) < threads - 1 && start.elapsed() < STAY_AWAKE {
             std::thread::yield_now();
         }
     });
-    // Keep the pool's threads awake until the next step begins or STAY_AWAKE has passed.
-    step_begun.store(false, Ordering::Release);
-    for _ in 0..pool.current_num_threads() {
-        let step_begun = Arc::clone(step_begun);
-        pool.spawn(move || {
-            let start = Instant::now();
-            while !step_begun.load(Ordering::Acquire) && start.elapsed() < STAY_AWAKE {
-                std::thread::yield_now();
-            }
-        });
-    }
     results.into_iter().try_for_each(|r| r.into_inner().expect("result slot"))
 }
 

@@ -980,7 +980,7 @@ impl BatchEnv {
     ) -> PyResult<Sb3Step<'py>> {
         let n = self.batch.len();
         let (obs, final_obs, outcomes) = self.run_autoreset(py, &actions, Autoreset::SameStep, max_episode_steps)?;
-        let infos = PyList::empty(py);
+        let mut infos = Vec::with_capacity(n);
         for (i, o) in outcomes.iter().enumerate() {
             let d = PyDict::new(py);
             d.set_item(intern!(py, "is_success"), o.info.is_success)?;
@@ -998,8 +998,9 @@ impl BatchEnv {
                 episode.set_item(intern!(py, "l"), o.totals.steps)?;
                 d.set_item(intern!(py, "episode"), episode)?;
             }
-            infos.append(d)?;
+            infos.push(d);
         }
+        let infos = PyList::new(py, infos)?;
         Ok((
             Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py),
             outcomes.iter().map(|o| o.info.reward() as f32).collect::<Vec<f32>>().into_pyarray(py),
