@@ -319,10 +319,10 @@ def test_sb3_adapter_infos() -> None:
         returns += rewards
         lengths += 1
         for i, info in enumerate(infos):
-            assert {"is_success", "contact", "min_clearance", "switches", "energy", "numerical_failure"} <= set(info)
             if not dones[i]:
-                assert "terminal_observation" not in info and "episode" not in info
+                assert set(info) == {"is_success", "contact", "min_clearance"}
                 continue
+            assert {"switches", "energy", "numerical_failure"} <= set(info)
             term = info["terminal_observation"]
             assert term.shape == (OBS_DIM,) and term.dtype == np.float32 and venv.observation_space.contains(term)
             assert not np.array_equal(term, obs[i])  # obs is already the next episode's first
@@ -357,13 +357,13 @@ def test_sb3_adapter_matches_dummy_vec_env_over_single_envs() -> None:
         assert_identical(rewards, expected_rewards)
         assert_identical(dones, expected_dones)
         for info, expected, done in zip(infos, expected_infos, dones):
-            shared = {"is_success", "contact", "min_clearance", "switches", "energy", "numerical_failure"}
+            shared = {"is_success", "contact", "min_clearance"}
             if done:
                 assert_identical(info["terminal_observation"], expected["terminal_observation"])
                 assert info["TimeLimit.truncated"] is expected["TimeLimit.truncated"]
                 assert info["episode"]["l"] == expected["episode"]["l"]
                 assert info["episode"]["r"] == pytest.approx(expected["episode"]["r"], abs=1e-4)  # VecMonitor sums float32
-                shared |= {"terminal_observation", "TimeLimit.truncated", "episode"}
+                shared |= {"switches", "energy", "numerical_failure", "terminal_observation", "TimeLimit.truncated", "episode"}
                 ended += 1
             assert set(info) == shared
             assert all(info[k] == expected[k] for k in shared - {"terminal_observation", "episode"})

@@ -34,7 +34,7 @@ class NativeVecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64)
+        self._actions = actions  # float32 from SB3: the core widens it
 
     def step_wait(self) -> VecEnvStepReturn:
         # Built in the core: the infos, float32 rewards, and for ended episodes

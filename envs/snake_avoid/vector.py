@@ -27,6 +27,14 @@ from snake_avoid.scenarios import Scenario, sample
 AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
 
 
+def core_actions(actions: Any) -> np.ndarray:
+    """`actions` as the core's autoreset steps take them: a float64 or float32 array (the core
+    widens float32 exactly), anything else converted to float64."""
+    if isinstance(actions, np.ndarray) and actions.dtype in (np.float64, np.float32):
+        return actions
+    return np.asarray(actions, dtype=np.float64)
+
+
 def pcg64_state(rng: np.random.Generator) -> tuple[int, int, bool, int]:
     """The state of `rng`'s PCG64 as `_core.BatchEnv.set_source` takes it."""
     state = rng.bit_generator.state
@@ -145,7 +153,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
             raise ResetNeeded("SnakeAvoidVectorEnv.step() called before reset()")
         # The core checks the actions' shape and finiteness before it changes anything.
         obs, rewards, terminated, truncated, restarted, final_obs, info = self._core.step_autoreset(
-            np.asarray(actions, dtype=np.float64), self._autoreset, self.max_episode_steps)
+            core_actions(actions), self._autoreset, self.max_episode_steps)
         if self._autoreset == "same_step" and restarted.any():
             # The step's info is the final step's for every sub-env: final_info holds the same arrays.
             info["final_info"] = dict(info)
@@ -154,13 +162,15 @@ class SnakeAvoidVectorEnv(VectorEnv):
 
     def step_sb3(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """The step of Stable-Baselines3's `VecEnv` (for `snake_avoid.sb3.NativeVecEnv`), built in
-        the core: (obs, float32 rewards, dones, a list of info dicts), same-step autoreset with
-        `terminal_observation`, `TimeLimit.truncated` and `episode` in the infos of ended episodes."""
+        the core: (obs, float32 rewards, dones, a list of info dicts), same-step autoreset. Each
+        info holds the step's `is_success`, `contact` and `min_clearance`; those of ended episodes
+        also the episode's `switches`, `energy` and `numerical_failure`, and
+        `terminal_observation`, `TimeLimit.truncated` and `episode` = {r, l}."""
         if self._autoreset != "same_step":
             raise _core.InvalidParameterError(f"invalid autoreset_mode = {self.metadata['autoreset_mode']} for step_sb3: allowed SAME_STEP")
         if not hasattr(self, "_seeded"):
             raise ResetNeeded("SnakeAvoidVectorEnv.step_sb3() called before reset()")
-        return self._core.step_sb3(np.asarray(actions, dtype=np.float64), self.max_episode_steps)
+        return self._core.step_sb3(core_actions(actions), self.max_episode_steps)
 
     def episode_stats(self, i: int) -> dict[str, Any]:
         """Totals of sub-env i's current (or just ended) episode."""

@@ -782,6 +782,30 @@ enum ResetArg {
     Named(String),
 }
 
+/// The actions of an autoreset step: N x 3, float64 or float32 (SB3's, widened exactly here
+/// rather than copied by numpy first).
+#[derive(FromPyObject)]
+enum Actions<'py> {
+    F64(PyReadonlyArrayDyn<'py, f64>),
+    F32(PyReadonlyArrayDyn<'py, f32>),
+}
+
+impl Actions<'_> {
+    fn rows(&self, n: usize) -> PyResult<Vec<[f64; 3]>> {
+        fn rows_of<T: Copy + Into<f64>>(a: numpy::ndarray::ArrayViewD<'_, T>, n: usize) -> PyResult<Vec<[f64; 3]>> {
+            if a.shape() != [n, 3] {
+                return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
+            }
+            let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
+            Ok(a.rows().into_iter().map(|r| [r[0].into(), r[1].into(), r[2].into()]).collect())
+        }
+        match self {
+            Actions::F64(a) => rows_of(a.as_array(), n),
+            Actions::F32(a) => rows_of(a.as_array(), n),
+        }
+    }
+}
+
 /// `observe` of `BatchEnv.step`: every row or none (a bool), or the rows flagged (N bools).
 #[derive(FromPyObject)]
 enum Observe {
@@ -799,20 +823,15 @@ impl BatchEnv {
     fn run_autoreset(
         &mut self,
         py: Python<'_>,
-        actions: &PyReadonlyArrayDyn<'_, f64>,
+        actions: &Actions<'_>,
         mode: Autoreset,
         max_episode_steps: Option<u64>,
     ) -> PyResult<(Vec<f32>, Vec<f32>, Vec<Outcome>)> {
         let n = self.batch.len();
-        let a = actions.as_array();
-        if a.shape() != [n, 3] {
-            return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
-        }
-        let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
+        let actions = actions.rows(n)?;
         if max_episode_steps == Some(0) {
             return Err(invalid("max_episode_steps", 0, "None or >= 1"));
         }
-        let actions: Vec<[f64; 3]> = a.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect();
         let mut obs = vec![0.0f32; n * OBS_DIM];
         let mut final_obs = vec![0.0f32; n * OBS_DIM];
         let mut outcomes = vec![Outcome::default(); n];
@@ -938,7 +957,7 @@ impl BatchEnv {
     fn step_autoreset<'py>(
         &mut self,
         py: Python<'py>,
-        actions: PyReadonlyArrayDyn<'py, f64>,
+        actions: Actions<'py>,
         mode: &str,
         max_episode_steps: Option<u64>,
     ) -> PyResult<AutoresetStep<'py>> {
@@ -966,16 +985,17 @@ impl BatchEnv {
 
     /// `step_autoreset` in "same_step" mode, returning what Stable-Baselines3's `VecEnv.step_wait`
     /// returns, built here rather than in Python: (obs (N x D) float32, rewards (N,) float32,
-    /// dones (N,), infos). `infos[i]` is a dict of
-    /// the step's is_success, contact, min_clearance, numerical_failure and the episode's
-    /// switches and energy; for an env whose episode ended also terminal_observation (D,),
-    /// TimeLimit.truncated and episode = {r: return, l: length}.
+    /// dones (N,), infos). `infos[i]` is a dict of the step's is_success, contact and
+    /// min_clearance; for an env whose episode ended also the episode's switches, energy and
+    /// numerical_failure, and terminal_observation (D,), TimeLimit.truncated and
+    /// episode = {r: return, l: length}. (Three entries a step: a fourth to sixth would double the
+    /// cost of SB3's info dicts, which grow at their sixth entry.)
     #[allow(clippy::type_complexity)]
     #[pyo3(signature = (actions, max_episode_steps=None))]
     fn step_sb3<'py>(
         &mut self,
         py: Python<'py>,
-        actions: PyReadonlyArrayDyn<'py, f64>,
+        actions: Actions<'py>,
         max_episode_steps: Option<u64>,
     ) -> PyResult<Sb3Step<'py>> {
         let n = self.batch.len();
@@ -986,10 +1006,10 @@ impl BatchEnv {
             d.set_item(intern!(py, "is_success"), o.info.is_success)?;
             d.set_item(intern!(py, "contact"), o.info.contact)?;
             d.set_item(intern!(py, "min_clearance"), o.info.min_clearance)?;
-            d.set_item(intern!(py, "switches"), o.totals.switches)?;
-            d.set_item(intern!(py, "energy"), o.totals.energy)?;
-            d.set_item(intern!(py, "numerical_failure"), o.info.numerical_failure)?;
             if o.restarted {
+                d.set_item(intern!(py, "switches"), o.totals.switches)?;
+                d.set_item(intern!(py, "energy"), o.totals.energy)?;
+                d.set_item(intern!(py, "numerical_failure"), o.info.numerical_failure)?;
                 let last = PyArray1::from_slice(py, &final_obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
                 d.set_item(intern!(py, "terminal_observation"), last)?;
                 d.set_item(intern!(py, "TimeLimit.truncated"), o.truncated)?;
