@@ -147,8 +147,8 @@ class Scenario:
         if not isinstance(obstacles, (list, tuple)) or not 1 <= len(obstacles) <= 64:
             raise InvalidParameterError(f"invalid scenario.obstacles = {obstacles!r}: allowed a list of 1 to 64 obstacles")
         width = d.get("corridor_width")
-        if width is not None and (isinstance(width, bool) or not isinstance(width, (int, float)) or not 0.2 <= width <= 2000):
-            raise InvalidParameterError(f"invalid corridor_width = {width!r}: allowed None or [0.2, 2000] m")
+        if width is not None and (isinstance(width, bool) or not isinstance(width, (int, float)) or not 0.2 <= width <= 1000):
+            raise InvalidParameterError(f"invalid corridor_width = {width!r}: allowed None or [0.2, 1000] m")
         phase = d.get("phase", 0.0)
         if isinstance(phase, bool) or not isinstance(phase, (int, float)) or not math.isfinite(phase) or abs(phase) > 1e6:
             raise InvalidParameterError(f"invalid phase = {phase!r}: allowed a finite number in [-1e6, 1e6] rad")

@@ -138,14 +138,14 @@ class SnakeAvoidVectorEnv(VectorEnv):
                 self._core.set_source(i, self.families[i], pcg64_state(seeding.np_random(s)[0]))
         self._seeded = True
         # A pinned episode draws nothing: the generator's next scenario is the next episode's.
+        restarted = np.flatnonzero(mask).tolist()
         resets: list[Any] = [None] * self.num_envs
-        for i in np.flatnonzero(mask).tolist():
-            if pinned is None:
-                resets[i] = "draw"
-            else:
-                self._given[i] = pinned[i]
-                resets[i] = pinned[i].core()
+        for i in restarted:
+            resets[i] = "draw" if pinned is None else pinned[i].core()
         obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
+        if pinned is not None:
+            for i in restarted:
+                self._given[i] = pinned[i]
         return obs, {"clearance": info["min_clearance"]}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:

@@ -302,7 +302,7 @@ fn scenario_from(corridor_width: Option<f64>, obstacles: Vec<(String, f64, f64, 
         .collect::<PyResult<Vec<_>>>()?;
     if let Some(w) = corridor_width {
         if !(w.is_finite() && w > 0.0) {
-            return Err(invalid("corridor_width", w, "(0, 2000]"));
+            return Err(invalid("corridor_width", w, "[0.2, 1000]"));
         }
     }
     Scenario::new(corridor_width.map(|w| 0.5 * w), obstacles).map_err(to_py)
@@ -493,6 +493,7 @@ fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> PyResult<Boun
     Ok(d)
 }
 
+/// The info's float entries: their keys, and `info_fields` their values in the same order.
 const FIELD_KEYS: [&str; 9] = [
     "reward_progress",
     "reward_contact",
@@ -519,6 +520,7 @@ fn info_fields(i: &StepInfo) -> [f64; 9] {
     ]
 }
 
+/// The info's bool entries: their keys, and `info_flags` their values in the same order.
 const FLAG_KEYS: [&str; 8] = [
     "contact",
     "obstacle_contact",
@@ -543,7 +545,8 @@ fn info_flags(i: &StepInfo) -> [bool; 8] {
     ]
 }
 
-/// Episode totals that every step's info carries (besides `switches`).
+/// Episode totals that every step's info carries (besides `switches`): their keys, and
+/// `episode_totals` their values in the same order.
 const TOTAL_KEYS: [&str; 4] = ["energy", "episode_min_clearance", "axis_offset", "extra_path"];
 
 fn episode_totals(t: &EpisodeTotals) -> [f64; 4] {
