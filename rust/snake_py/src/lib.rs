@@ -3,7 +3,9 @@
 //! lives here.
 
 use numpy::ndarray::{Array2, Array3};
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray2, PyReadonlyArrayDyn};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayDyn, PyArrayMethods, PyReadonlyArray2, PyReadonlyArrayDyn,
+};
 use pyo3::create_exception;
 use pyo3::exceptions::{PyArithmeticError, PyValueError};
 use pyo3::intern;
@@ -785,27 +787,21 @@ enum ResetArg {
     Named(String),
 }
 
-/// The actions of an autoreset step: N x 3, float64 or float32 (SB3's, widened exactly here
-/// rather than copied by numpy first).
-#[derive(FromPyObject)]
-enum Actions<'py> {
-    F64(PyReadonlyArrayDyn<'py, f64>),
-    F32(PyReadonlyArrayDyn<'py, f32>),
-}
-
-impl Actions<'_> {
-    fn rows(&self, n: usize) -> PyResult<Vec<[f64; 3]>> {
-        fn rows_of<T: Copy + Into<f64>>(a: numpy::ndarray::ArrayViewD<'_, T>, n: usize) -> PyResult<Vec<[f64; 3]>> {
-            if a.shape() != [n, 3] {
-                return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
-            }
-            let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
-            Ok(a.rows().into_iter().map(|r| [r[0].into(), r[1].into(), r[2].into()]).collect())
+/// The rows of the actions of an autoreset step: N x 3, float32 (SB3's, widened exactly here
+/// rather than copied by numpy first) or anything that converts to a float64 array. The dtype is
+/// checked, not tried: a failed conversion builds a Python exception (~20 us of a 16-env step
+/// under PPO when float64 was tried first).
+fn action_rows(actions: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<[f64; 3]>> {
+    fn rows_of<T: Copy + Into<f64>>(a: numpy::ndarray::ArrayViewD<'_, T>, n: usize) -> PyResult<Vec<[f64; 3]>> {
+        if a.shape() != [n, 3] {
+            return Err(invalid("actions.shape", format!("{:?}", a.shape()), &format!("[{n}, 3]")));
         }
-        match self {
-            Actions::F64(a) => rows_of(a.as_array(), n),
-            Actions::F32(a) => rows_of(a.as_array(), n),
-        }
+        let a = a.into_dimensionality::<numpy::ndarray::Ix2>().expect("2-D, checked");
+        Ok(a.rows().into_iter().map(|r| [r[0].into(), r[1].into(), r[2].into()]).collect())
+    }
+    match actions.cast::<PyArrayDyn<f32>>() {
+        Ok(a) => rows_of(a.readonly().as_array(), n),
+        Err(_) => rows_of(actions.extract::<PyReadonlyArrayDyn<'_, f64>>()?.as_array(), n),
     }
 }
 
@@ -826,12 +822,12 @@ impl BatchEnv {
     fn run_autoreset(
         &mut self,
         py: Python<'_>,
-        actions: &Actions<'_>,
+        actions: &Bound<'_, PyAny>,
         mode: Autoreset,
         max_episode_steps: Option<u64>,
     ) -> PyResult<(Vec<f32>, Vec<f32>, Vec<Outcome>)> {
         let n = self.batch.len();
-        let actions = actions.rows(n)?;
+        let actions = action_rows(actions, n)?;
         if max_episode_steps == Some(0) {
             return Err(invalid("max_episode_steps", 0, "None or >= 1"));
         }
@@ -960,7 +956,7 @@ impl BatchEnv {
     fn step_autoreset<'py>(
         &mut self,
         py: Python<'py>,
-        actions: Actions<'py>,
+        actions: &Bound<'py, PyAny>,
         mode: &str,
         max_episode_steps: Option<u64>,
     ) -> PyResult<AutoresetStep<'py>> {
@@ -970,7 +966,7 @@ impl BatchEnv {
             _ => return Err(invalid("mode", mode, "'next_step' or 'same_step'")),
         };
         let n = self.batch.len();
-        let (obs, final_obs, outcomes) = self.run_autoreset(py, &actions, mode, max_episode_steps)?;
+        let (obs, final_obs, outcomes) = self.run_autoreset(py, actions, mode, max_episode_steps)?;
         let infos: Vec<StepInfo> = outcomes.iter().map(|o| o.info).collect();
         let totals: Vec<EpisodeTotals> = outcomes.iter().map(|o| o.totals).collect();
         let info = info_columns(py, &infos, &totals)?;
@@ -998,11 +994,11 @@ impl BatchEnv {
     fn step_sb3<'py>(
         &mut self,
         py: Python<'py>,
-        actions: Actions<'py>,
+        actions: &Bound<'py, PyAny>,
         max_episode_steps: Option<u64>,
     ) -> PyResult<Sb3Step<'py>> {
         let n = self.batch.len();
-        let (obs, final_obs, outcomes) = self.run_autoreset(py, &actions, Autoreset::SameStep, max_episode_steps)?;
+        let (obs, final_obs, outcomes) = self.run_autoreset(py, actions, Autoreset::SameStep, max_episode_steps)?;
         let mut infos = Vec::with_capacity(n);
         for (i, o) in outcomes.iter().enumerate() {
             let d = PyDict::new(py);
