@@ -11,7 +11,8 @@ env, and PPO training with three kinds of VecEnv. Prints one markdown table, wri
 2. gymnasium.make_vec("SnakeAvoid-v0", num_envs=N, num_threads=T) for T = 1, 2: env steps/s
    (N x vector steps / time), per-env cost, 2-thread speedup and, at the largest N, the per-env
    cost relative to the single env's step (the speedup also as the median of the per-repeat
-   ratios, each repeat's two runs being back to back). Each repeat runs about --steps env steps. With
+   ratios, each repeat's two runs being back to back; the repeats go round every (N, T) in turn,
+   so each N's spread over the whole section). Each repeat runs about --steps env steps. With
    NEXT_STEP autoreset the step after an episode's end only resets (no simulation) yet counts
    as a step: ~3-4% of the steps under random actions, which flatters these rows a little.
 3. stable-baselines3 PPO (train/hyperparams.yml's SnakeAvoid-v0 block, VecNormalize as in
@@ -142,27 +143,31 @@ def bench_single(steps: int, repeats: int, seed: int) -> list[Row]:
 
 def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_us: float) -> list[Row]:
     rows = []
+    venvs = {(n, t): gym.make_vec(SNAKE, num_envs=n, num_threads=t) for n in sizes for t in THREADS}
+    vector_steps = {n: max(10, math.ceil(steps / n)) for n in sizes}
+    for venv in venvs.values():
+        venv.action_space.seed(seed)
+        venv.reset(seed=seed)
+    log(f"vector env: N = {sizes}, T = {THREADS}, {repeats} rounds of every (N, T), "
+        f"{[vector_steps[n] for n in sizes]} vector steps each")
+    # Round by round over every configuration, so that each N's repeats spread over the whole
+    # section and a spell of a slow core (seconds on this VM) touches few of them.
+    rates = interleave({(n, t): vector_run(venv, vector_steps[n]) for (n, t), venv in venvs.items()}, repeats)
     for n in sizes:
-        vector_steps = max(10, math.ceil(steps / n))
-        venvs = {t: gym.make_vec(SNAKE, num_envs=n, num_threads=t) for t in THREADS}
-        for venv in venvs.values():
-            venv.action_space.seed(seed)
-            venv.reset(seed=seed)
-        log(f"vector env: N = {n}, T = {THREADS}, {repeats} x {vector_steps} vector steps")
-        rates = interleave({t: vector_run(venv, vector_steps) for t, venv in venvs.items()}, repeats)
-        base = statistics.median(rates[THREADS[0]])
-        for t, venv in venvs.items():
-            rate = statistics.median(rates[t])
-            # Also the median of the ratios within each repeat, whose two runs follow each other
+        base = statistics.median(rates[n, THREADS[0]])
+        for t in THREADS:
+            rate = statistics.median(rates[n, t])
+            # Also the median of the ratios within each round, whose two runs follow each other
             # and so share the machine's speed of the moment.
-            paired = statistics.median(r / b for r, b in zip(rates[t], rates[THREADS[0]]))
+            paired = statistics.median(r / b for r, b in zip(rates[n, t], rates[n, THREADS[0]]))
             notes = [f"{t} / {THREADS[0]} threads: {rate / base:.2f}x (paired {paired:.2f}x)"] if t != THREADS[0] else []
             if n == max(sizes):
                 notes.append(f"per-env cost = {1e6 / rate / single_us:.2f}x single env step")
             rows.append(Row("vector env", f"N={n} T={t}", rate, 1e6 / rate, compare="; ".join(notes),
-                            detail={"num_envs": n, "num_threads": t, "vector_steps": vector_steps, "repeats": rates[t],
-                                    "paired_speedup": paired}))
-            venv.close()
+                            detail={"num_envs": n, "num_threads": t, "vector_steps": vector_steps[n],
+                                    "repeats": rates[n, t], "paired_speedup": paired}))
+    for venv in venvs.values():
+        venv.close()
     return rows
 
 
