@@ -12,7 +12,7 @@ import pytest
 from snake_avoid import OBS_DIM
 from gymnasium.vector import AutoresetMode
 
-from helpers import assert_identical, env_rollout, random_actions
+from helpers import ENDLESS_SCENARIO, assert_identical, env_rollout, random_actions
 from snake_avoid import InvalidParameterError
 from snake_avoid import _core
 from snake_avoid.scenarios import Scenario
@@ -227,17 +227,40 @@ def test_core_generators_continue_numpy_streams() -> None:
 
     venv = SnakeAvoidVectorEnv(num_envs=3, scenario_family=["mixed", "slalom", "corridor"],
                                autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=3)
-    venv.reset(seed=40)
-    draws = np.ones(3, dtype=int)
-    for a in random_actions(2, 20, (3, 3)):
-        _, _, terminated, truncated, _ = venv.step(a)
-        draws += terminated | truncated
-    assert draws.min() >= 5
-    for i, family in enumerate(venv.families):
-        rng = np.random.default_rng(40 + i)
-        drawn = [sample(family, rng) for _ in range(draws[i])]
-        assert venv._core.source_state(i) == pcg64_state(rng)
-        assert venv.scenarios[i] == drawn[-1]
+    parities = set()
+    # Odd and even numbers of draws: a mixed draw takes one 32-bit half, so after an even number
+    # the generator holds a used-up half, whose value numpy keeps.
+    for seed, steps in ((40, 20), (41, 23), (42, 20), (43, 23)):
+        venv.reset(seed=seed)
+        draws = np.ones(3, dtype=int)
+        for a in random_actions(seed, steps, (3, 3)):
+            _, _, terminated, truncated, _ = venv.step(a)
+            draws += terminated | truncated
+        assert draws.min() >= 5
+        parities.add(int(draws[0]) % 2)
+        for i, family in enumerate(venv.families):
+            rng = np.random.default_rng(seed + i)
+            drawn = [sample(family, rng) for _ in range(draws[i])]
+            assert venv._core.source_state(i) == pcg64_state(rng)
+            assert venv.scenarios[i] == drawn[-1]
+    assert parities == {0, 1}
+
+
+def test_reset_mask_leaves_the_masked_off_sub_envs_alone() -> None:
+    """As Gymnasium's vector envs: a sub-env the mask leaves out ignores its seed; a bad mask or
+    scenario list is refused before anything changes."""
+    venv = SnakeAvoidVectorEnv(num_envs=2)
+    venv.reset(seed=5)
+    venv.step(np.zeros((2, 3)))
+    states, steps = [venv._core.source_state(i) for i in range(2)], venv.episode_stats(1)["steps"]
+    venv.reset(seed=[None, 99], options={"reset_mask": [True, False]})
+    assert venv._core.source_state(1) == states[1] and venv.episode_stats(1)["steps"] == steps
+    states = [venv._core.source_state(i) for i in range(2)]
+    with pytest.raises(InvalidParameterError, match="reset_mask"):
+        venv.reset(seed=7, options={"reset_mask": [True, False, True]})
+    with pytest.raises(InvalidParameterError, match="len\\(scenario\\)"):
+        venv.reset(seed=7, options={"scenario": [ENDLESS_SCENARIO]})
+    assert [venv._core.source_state(i) for i in range(2)] == states
 
 
 def test_one_scenario_family_per_sub_env() -> None:

@@ -129,19 +129,27 @@ class SnakeAvoidVectorEnv(VectorEnv):
         unknown = set(options) - {*RESET_OPTION_KEYS, "reset_mask"}
         if unknown:
             raise _core.InvalidParameterError(f"invalid reset options {sorted(unknown)}: allowed {[*RESET_OPTION_KEYS, 'reset_mask']}")
+        # Everything is checked before anything changes.
         mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
+        if mask.shape != (self.num_envs,):
+            raise _core.InvalidParameterError(f"invalid reset_mask of shape {mask.shape}: allowed ({self.num_envs},)")
         pinned = options.get("scenario")
-        if pinned is not None:  # validated before anything changes
+        if isinstance(pinned, (list, tuple)) and len(pinned) != self.num_envs:
+            raise _core.InvalidParameterError(f"invalid len(scenario) = {len(pinned)}: allowed one, or {self.num_envs}")
+        if pinned is not None:
             pinned = [Scenario.from_dict(pinned[i] if isinstance(pinned, (list, tuple)) else pinned) for i in range(self.num_envs)]
-        for i, s in enumerate(seeds):
-            if s is not None or not hasattr(self, "_seeded"):
-                self._core.set_source(i, self.families[i], pcg64_state(seeding.np_random(s)[0]))
-        self._seeded = True
-        # A pinned episode draws nothing: the generator's next scenario is the next episode's.
         restarted = np.flatnonzero(mask).tolist()
+        # A pinned episode draws nothing: the generator's next scenario is the next episode's.
         resets: list[Any] = [None] * self.num_envs
         for i in restarted:
             resets[i] = "draw" if pinned is None else pinned[i].core()
+        # As Gymnasium's vector envs do, a sub-env left out by the mask ignores its seed (but
+        # the first reset gives every sub-env its generator).
+        first = not hasattr(self, "_seeded")
+        for i, s in enumerate(seeds):
+            if first or (mask[i] and s is not None):
+                self._core.set_source(i, self.families[i], pcg64_state(seeding.np_random(s)[0]))
+        self._seeded = True
         obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
         if pinned is not None:
             for i in restarted:

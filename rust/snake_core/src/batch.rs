@@ -352,10 +352,12 @@ fn for_each_parallel<J: Send>(
             scope.spawn(move |_| {
                 run_thread(home);
                 // Wait awake for the next step once this one is over: queued on this thread's own
-                // deque (no wake-up call), it runs as soon as the scope's job returns.
+                // deque (the caller makes no call to wake it), it runs as soon as the scope's job
+                // returns. The deadline counts from here, so that waits queued by one thread in
+                // one step (with more pool threads, it may run two scope jobs) end together.
                 let step = Arc::clone(step);
+                let start = Instant::now();
                 rayon::spawn(move || {
-                    let start = Instant::now();
                     while step.load(Ordering::Acquire) == this_step && start.elapsed() < STAY_AWAKE {
                         std::thread::yield_now();
                     }

@@ -110,9 +110,10 @@ pub trait RawDraws {
 pub struct Pcg64 {
     state: u128,
     increment: u128,
-    /// The upper half of the last 64-bit draw, kept for the next 32-bit draw (numpy's
-    /// `has_uint32` and `uinteger`).
-    buffered: Option<u32>,
+    /// The upper half of the last 64-bit draw is kept for the next 32-bit draw; numpy keeps
+    /// `uinteger` when it uses it up and only clears `has_uint32`, and so does this.
+    has_uint32: bool,
+    uinteger: u32,
 }
 
 /// The LCG multiplier of numpy's PCG64.
@@ -121,12 +122,12 @@ const PCG64_MULTIPLIER: u128 = 0x2360_ED05_1FC6_5DA4_4385_DF64_9FCC_F645;
 impl Pcg64 {
     /// From numpy's `PCG64.state`: `state["state"]`, `state["inc"]`, `has_uint32`, `uinteger`.
     pub fn from_numpy_state(state: u128, increment: u128, has_uint32: bool, uinteger: u32) -> Self {
-        Self { state, increment, buffered: has_uint32.then_some(uinteger) }
+        Self { state, increment, has_uint32, uinteger }
     }
 
     /// The state in numpy's terms (see `from_numpy_state`).
     pub fn numpy_state(&self) -> (u128, u128, bool, u32) {
-        (self.state, self.increment, self.buffered.is_some(), self.buffered.unwrap_or(0))
+        (self.state, self.increment, self.has_uint32, self.uinteger)
     }
 
     pub fn next_u64(&mut self) -> u64 {
@@ -142,11 +143,12 @@ impl RawDraws for Pcg64 {
     }
 
     fn next_u32(&mut self) -> u32 {
-        if let Some(upper) = self.buffered.take() {
-            return upper;
+        if self.has_uint32 {
+            self.has_uint32 = false;
+            return self.uinteger;
         }
         let next = self.next_u64();
-        self.buffered = Some((next >> 32) as u32);
+        (self.has_uint32, self.uinteger) = (true, (next >> 32) as u32);
         next as u32
     }
 }
@@ -242,6 +244,7 @@ mod tests {
         assert_eq!(rng.numpy_state().3, 1158725112);
         assert_eq!(rng.next_u32(), 1158725112);
         assert!(!rng.numpy_state().2);
+        assert_eq!(rng.numpy_state().3, 1158725112, "kept, as numpy keeps it");
     }
 
     struct Fixed(Vec<f64>, Vec<u32>);

@@ -311,28 +311,39 @@ fn scenario_from(corridor_width: Option<f64>, obstacles: Vec<(String, f64, f64, 
 }
 
 /// numpy's C interface to a bit generator (`bitgen_t` of numpy/random/bitgen.h), the pointer in
-/// `BitGenerator.capsule`.
+/// `BitGenerator.capsule`. The function pointers may be null in a bit generator that never
+/// filled them in: `NumpyDraws::new` checks the two it calls.
 #[repr(C)]
 struct NumpyBitGen {
     state: *mut c_void,
-    next_uint64: unsafe extern "C" fn(*mut c_void) -> u64,
-    next_uint32: unsafe extern "C" fn(*mut c_void) -> u32,
-    next_double: unsafe extern "C" fn(*mut c_void) -> f64,
-    next_raw: unsafe extern "C" fn(*mut c_void) -> u64,
+    next_uint64: Option<unsafe extern "C" fn(*mut c_void) -> u64>,
+    next_uint32: Option<unsafe extern "C" fn(*mut c_void) -> u32>,
+    next_double: Option<unsafe extern "C" fn(*mut c_void) -> f64>,
+    next_raw: Option<unsafe extern "C" fn(*mut c_void) -> u64>,
 }
 
 /// Raw draws from a numpy bit generator, through its C functions.
-struct NumpyDraws<'a>(&'a NumpyBitGen);
+struct NumpyDraws {
+    state: *mut c_void,
+    next_uint32: unsafe extern "C" fn(*mut c_void) -> u32,
+    next_double: unsafe extern "C" fn(*mut c_void) -> f64,
+}
 
-impl RawDraws for NumpyDraws<'_> {
+impl NumpyDraws {
+    fn new(bitgen: &NumpyBitGen) -> Option<Self> {
+        Some(Self { state: bitgen.state, next_uint32: bitgen.next_uint32?, next_double: bitgen.next_double? })
+    }
+}
+
+impl RawDraws for NumpyDraws {
     fn next_double(&mut self) -> f64 {
         // SAFETY: numpy's own function on its own state; the caller holds the GIL and keeps the
         // bit generator alive (see `sample_scenario`).
-        unsafe { (self.0.next_double)(self.0.state) }
+        unsafe { (self.next_double)(self.state) }
     }
     fn next_u32(&mut self) -> u32 {
         // SAFETY: as in next_double.
-        unsafe { (self.0.next_uint32)(self.0.state) }
+        unsafe { (self.next_uint32)(self.state) }
     }
 }
 
@@ -370,7 +381,9 @@ fn sample_scenario(family: &str, bit_generator: &Bound<'_, PyAny>) -> PyResult<D
     // SAFETY: a capsule named "BitGenerator" holds numpy's bitgen_t, valid while the bit
     // generator lives: `bit_generator` is borrowed for this call, which runs no Python code.
     let bitgen = unsafe { &*bitgen.as_ptr().cast::<NumpyBitGen>() };
-    Ok(drawn_tuple(&scenarios::sample(family, &mut NumpyDraws(bitgen))))
+    let mut draws = NumpyDraws::new(bitgen)
+        .ok_or_else(|| invalid("bit_generator", bit_generator, "a bit generator with its C functions set"))?;
+    Ok(drawn_tuple(&scenarios::sample(family, &mut draws)))
 }
 
 /// The ranges the scenario families draw from: {name: (low, high)}, with `rect_probability`
@@ -787,8 +800,9 @@ enum ResetArg {
     Named(String),
 }
 
-/// The rows of the actions of an autoreset step: N x 3, float32 (SB3's, widened exactly here
-/// rather than copied by numpy first) or anything that converts to a float64 array. The dtype is
+/// The rows of the actions of an autoreset step: an N x 3 float32 array (SB3's, widened exactly
+/// here rather than copied by numpy first) or float64 array; anything else is a TypeError (the
+/// Python callers convert it first, `snake_avoid.vector.core_actions`). The dtype is
 /// checked, not tried: a failed conversion builds a Python exception (~20 us of a 16-env step
 /// under PPO when float64 was tried first).
 fn action_rows(actions: &Bound<'_, PyAny>, n: usize) -> PyResult<Vec<[f64; 3]>> {
@@ -895,7 +909,9 @@ impl BatchEnv {
             commands.push(match r {
                 Some(ResetArg::Spec((cw, obs, phase))) => Command::Reset(scenario_from(cw, obs)?, phase),
                 Some(ResetArg::Named(name)) if name == "draw" => Command::Restart,
-                Some(ResetArg::Named(name)) => return Err(invalid("resets[i]", name, "None, a reset spec or 'draw'")),
+                Some(ResetArg::Named(name)) => {
+                    return Err(invalid(&format!("resets[{i}]"), name, "None, a reset spec or 'draw'"))
+                }
                 None if active[i] => Command::Step([a[[i, 0]], a[[i, 1]], a[[i, 2]]]),
                 None => Command::Observe,
             });
