@@ -199,21 +199,18 @@ impl BatchEnv {
         self.check_sources(|i| matches!(commands[i], Command::Restart))?;
         let work = |((((env, episodes), command), obs), info): Job| {
             episodes.restart_due &= matches!(command, Command::Observe);
+            if !matches!(command, Command::Step(_)) {
+                // No step taken: no rewards or events, the clearance where the env stands.
+                *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
+            }
             let result = match command {
                 Command::Step(a) => env.step(*a).map(|i| *info = i),
                 Command::Reset(scenario, phase) => {
-                    *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
                     episodes.drawn = None;
                     env.reset(Some(scenario.clone()), *phase)
                 }
-                Command::Restart => {
-                    *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
-                    episodes.restart(env)
-                }
-                Command::Observe => {
-                    *info = StepInfo { min_clearance: env.clearance().min, ..StepInfo::default() };
-                    Ok(())
-                }
+                Command::Restart => episodes.restart(env),
+                Command::Observe => Ok(()),
             };
             if let Some(obs) = obs {
                 env.observe(obs);

@@ -589,7 +589,7 @@ fn info_columns<'py>(py: Python<'py>, infos: &[StepInfo], totals: &[EpisodeTotal
     let info = PyDict::new(py);
     set_columns(py, &info, &keys.fields, infos.iter().map(info_fields))?;
     set_columns(py, &info, &keys.flags, infos.iter().map(info_flags))?;
-    info.set_item(intern!(py, "clearance"), info.get_item(keys.fields[8].bind(py))?)?;
+    info.set_item(intern!(py, "clearance"), info.get_item(intern!(py, "min_clearance"))?)?;
     let switches: Vec<u64> = totals.iter().map(|t| t.switches).collect();
     info.set_item(intern!(py, "switches"), PyArray1::from_slice(py, &switches))?;
     set_columns(py, &info, &keys.totals, totals.iter().map(episode_totals))?;
@@ -648,7 +648,7 @@ type AutoresetStep<'py> = (
     Bound<'py, PyArray2<f32>>,
     Bound<'py, PyDict>,
 );
-/// What `BatchEnv.step_sb3` returns: (obs, rewards, dones, restarted, infos).
+/// What `BatchEnv.step_sb3` returns: (obs, rewards, dones, infos).
 type Sb3Step<'py> =
     (Bound<'py, PyArray2<f32>>, Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>, Bound<'py, PyList>);
 /// What `Env.step` returns: (observation, reward, terminated, info).
