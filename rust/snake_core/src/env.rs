@@ -7,6 +7,8 @@
 //! deferred to the first feasible point. The observation layout, ranges and reward terms are
 //! documented once here and re-exported to Python (`obs_names`, `OBS_*`).
 
+use std::sync::Arc;
+
 use crate::error::{check_range, SimError, SimResult};
 use crate::fastmath;
 use crate::geometry::{clearance, Clearance, Scenario, Shape};
@@ -305,8 +307,9 @@ pub struct Env {
     cfg: EnvConfig,
     scenario: Scenario,
     sim: Simulator,
-    /// Steady shapes of the nominal gait, from which every episode starts.
-    steady: SteadyGait,
+    /// Steady shapes of the nominal gait, from which every episode starts; shared with the
+    /// env's copies and siblings (`Env::sibling`).
+    steady: Arc<SteadyGait>,
     points: Vec<[f64; 2]>,
     /// The nominal gait with its Bessel series (J_0(w0): forward progress per metre of trace).
     nominal: SeriesGait,
@@ -322,7 +325,17 @@ impl Env {
     /// gait phase `phase` at the head.
     pub fn new(cfg: EnvConfig, scenario: Scenario, phase: f64) -> SimResult<Self> {
         cfg.validate()?;
-        let steady = SteadyGait::new(cfg.robot, cfg.nominal)?;
+        Self::with_steady(cfg, Arc::new(SteadyGait::new(cfg.robot, cfg.nominal)?), scenario, phase)
+    }
+
+    /// A new environment with this one's configuration, as `Env::new` would build it, that shares
+    /// this one's steady shapes (their lead-in is most of `Env::new`'s cost: ~1.5 ms at n = 10).
+    pub fn sibling(&self, scenario: Scenario, phase: f64) -> SimResult<Self> {
+        Self::with_steady(self.cfg, Arc::clone(&self.steady), scenario, phase)
+    }
+
+    /// `steady` is that of `cfg.robot` and `cfg.nominal`, and `cfg` is valid.
+    fn with_steady(cfg: EnvConfig, steady: Arc<SteadyGait>, scenario: Scenario, phase: f64) -> SimResult<Self> {
         let sim = start(&steady, &cfg, phase)?;
         let mut env = Self {
             steady,
@@ -621,6 +634,34 @@ fn center_on_course(sim: &mut Simulator) {
 mod tests {
     use super::*;
     use crate::geometry::Obstacle;
+
+    /// A sibling is the env that `Env::new` builds, bit for bit through an episode with switches,
+    /// and it shares the steady shapes rather than building them again.
+    #[test]
+    fn a_sibling_is_a_new_env_that_shares_the_steady_shapes() {
+        let cfg = EnvConfig::default();
+        let scenario = |x: f64| {
+            let obstacles = vec![Obstacle { center: [x, 7.0], shape: Shape::Circle { radius: 0.5 } }];
+            Scenario::new(Some(4.0), obstacles).unwrap()
+        };
+        let first = Env::new(cfg, scenario(0.4), 0.2).unwrap();
+        let mut new = Env::new(cfg, scenario(-0.6), 1.9).unwrap();
+        let mut sibling = first.sibling(scenario(-0.6), 1.9).unwrap();
+        assert!(Arc::ptr_eq(&first.steady, &sibling.steady));
+        let bits = |e: &Env| e.sim().state().iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let mut switches = 0;
+        for k in 0..30 {
+            let action = if k % 7 == 2 { [0.5, -0.3, 0.4] } else { [0.0, 0.0, -1.0] };
+            let (a, b) = (new.step(action), sibling.step(action));
+            assert_eq!(format!("{a:?}"), format!("{b:?}"), "step {k}");
+            assert_eq!(bits(&new), bits(&sibling), "state after step {k}");
+            switches += a.is_ok_and(|info| info.switch_requested) as usize;
+            if new.is_done() {
+                break;
+            }
+        }
+        assert!(switches > 0, "the episode must switch");
+    }
 
     /// The AVX2 build of the step gives the portable build's results bit for bit, through
     /// switches, a corridor wall and a contact (without termination, so the episode goes on).

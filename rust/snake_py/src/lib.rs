@@ -860,10 +860,16 @@ impl BatchEnv {
     #[new]
     fn new(config: &Bound<'_, PyDict>, scenarios: Vec<ResetSpec>, num_threads: usize) -> PyResult<Self> {
         let cfg = config_from(config)?;
-        let envs = scenarios
-            .into_iter()
-            .map(|(cw, obs, phase)| CoreEnv::new(cfg, scenario_from(cw, obs)?, phase).map_err(to_py))
-            .collect::<PyResult<Vec<_>>>()?;
+        let mut envs: Vec<CoreEnv> = Vec::with_capacity(scenarios.len());
+        for (cw, obs, phase) in scenarios {
+            let scenario = scenario_from(cw, obs)?;
+            // The first env's steady shapes serve them all.
+            let env = match envs.first() {
+                None => CoreEnv::new(cfg, scenario, phase),
+                Some(first) => first.sibling(scenario, phase),
+            };
+            envs.push(env.map_err(to_py)?);
+        }
         Ok(Self { batch: CoreBatch::new(envs, num_threads).map_err(to_py)? })
     }
 
