@@ -385,21 +385,26 @@ enum End {
 
 /// The jobs 0..len split into one block of consecutive jobs per thread, each the range of its
 /// jobs not yet taken, packed as (front << 32) | back so one atomic update takes a job.
-struct Blocks(Vec<AtomicU64>);
+struct Blocks(Vec<OwnLine>);
+
+/// An atomic on a cache line (128 bytes: a pair, for the adjacent-line prefetcher) of its own, so
+/// that one thread's updates do not evict another's.
+#[repr(align(128))]
+struct OwnLine(AtomicU64);
 
 impl Blocks {
     fn new(len: usize, threads: usize) -> Self {
         assert!(len < u32::MAX as usize, "job indices fit in 32 bits");
         Self(
             (0..threads)
-                .map(|b| AtomicU64::new(((b * len / threads) as u64) << 32 | ((b + 1) * len / threads) as u64))
+                .map(|b| OwnLine(AtomicU64::new(((b * len / threads) as u64) << 32 | ((b + 1) * len / threads) as u64)))
                 .collect(),
         )
     }
 
     /// Take the next job of block `b` from `end`, if any is left.
     fn take(&self, b: usize, end: End) -> Option<usize> {
-        let block = &self.0[b];
+        let block = &self.0[b].0;
         let mut range = block.load(Ordering::Acquire);
         loop {
             let (front, back) = (range >> 32, range & u64::from(u32::MAX));
