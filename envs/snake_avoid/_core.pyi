@@ -136,7 +136,7 @@ class BatchEnv:
         self, actions: npt.NDArray[np.float64], mode: str, max_episode_steps: int | None = None,
     ) -> tuple[
         npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_],
-        npt.NDArray[np.bool_], npt.NDArray[np.float32], dict[str, npt.NDArray[Any]]
+        npt.NDArray[np.bool_], npt.NDArray[np.float32] | None, dict[str, npt.NDArray[Any]]
     ]: ...
     def step_sb3(
         self, actions: npt.NDArray[np.float64], max_episode_steps: int | None = None,

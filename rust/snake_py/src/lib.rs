@@ -492,7 +492,7 @@ fn env_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 /// The info of a step of `env`: the step's entries, then the episode totals.
 fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
     let keys = info_keys(py);
-    let d = PyDict::new(py);
+    let d = keys.new_info(py)?;
     for (k, v) in keys.fields.iter().zip(info_fields(i)) {
         d.set_item(k.bind(py), v)?;
     }
@@ -573,47 +573,87 @@ struct InfoKeys {
     fields: [Py<PyString>; 9],
     flags: [Py<PyString>; 8],
     totals: [Py<PyString>; 4],
+    /// Every info key, in the info's order, to None: a step's info starts as a copy, so that it
+    /// never grows (a dict grows at its 6th, 11th and 22nd entry).
+    template: Py<PyDict>,
+}
+
+impl InfoKeys {
+    fn new_info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        self.template.bind(py).copy()
+    }
 }
 
 fn info_keys(py: Python<'_>) -> &InfoKeys {
     static KEYS: PyOnceLock<InfoKeys> = PyOnceLock::new();
-    KEYS.get_or_init(py, || {
+    KEYS.get_or_try_init(py, || {
         let intern = |k: &str| PyString::intern(py, k).unbind();
-        InfoKeys { fields: FIELD_KEYS.map(intern), flags: FLAG_KEYS.map(intern), totals: TOTAL_KEYS.map(intern) }
+        let (fields, flags, totals) = (FIELD_KEYS.map(intern), FLAG_KEYS.map(intern), TOTAL_KEYS.map(intern));
+        let template = PyDict::new(py);
+        for k in fields.iter().chain(&flags) {
+            template.set_item(k.bind(py), py.None())?;
+        }
+        template.set_item(intern!(py, "clearance"), py.None())?;
+        template.set_item(intern!(py, "switches"), py.None())?;
+        for k in &totals {
+            template.set_item(k.bind(py), py.None())?;
+        }
+        Ok::<_, PyErr>(InfoKeys { fields, flags, totals, template: template.unbind() })
     })
+    .expect("a dict of 23 strings")
 }
 
 /// A batch step's info: a dict of arrays (one entry per env) with the keys of `info_dict`.
 fn info_columns<'py>(py: Python<'py>, infos: &[StepInfo], totals: &[EpisodeTotals]) -> PyResult<Bound<'py, PyDict>> {
     let keys = info_keys(py);
-    let info = PyDict::new(py);
+    let info = keys.new_info(py)?;
     set_columns(py, &info, &keys.fields, infos.iter().map(info_fields))?;
     set_columns(py, &info, &keys.flags, infos.iter().map(info_flags))?;
     info.set_item(intern!(py, "clearance"), info.get_item(intern!(py, "min_clearance"))?)?;
-    let switches: Vec<u64> = totals.iter().map(|t| t.switches).collect();
-    info.set_item(intern!(py, "switches"), PyArray1::from_slice(py, &switches))?;
+    info.set_item(intern!(py, "switches"), column(py, totals.iter().map(|t| t.switches)))?;
     set_columns(py, &info, &keys.totals, totals.iter().map(episode_totals))?;
     Ok(info)
 }
 
-/// Set `info[keys[k]]` to the array of every env's k-th value, one pass over the envs' rows.
+/// Set `info[keys[k]]` to the array of every env's k-th value.
 fn set_columns<'py, T: numpy::Element + Copy, const K: usize>(
     py: Python<'py>,
     info: &Bound<'py, PyDict>,
     keys: &[Py<PyString>; K],
     rows: impl ExactSizeIterator<Item = [T; K]>,
 ) -> PyResult<()> {
-    let n = rows.len();
-    let mut columns: [Vec<T>; K] = std::array::from_fn(|_| Vec::with_capacity(n));
-    for row in rows {
-        for (value, column) in row.into_iter().zip(&mut columns) {
-            column.push(value);
-        }
-    }
-    for (key, column) in keys.iter().zip(columns) {
-        info.set_item(key.bind(py), PyArray1::from_slice(py, &column))?;
+    for (key, column) in keys.iter().zip(columns(py, rows)) {
+        info.set_item(key.bind(py), column)?;
     }
     Ok(())
+}
+
+/// K new 1-D arrays, the k-th of every row's k-th value, written straight into them in one pass
+/// over the rows.
+fn columns<'py, T: numpy::Element + Copy, const K: usize>(
+    py: Python<'py>,
+    rows: impl ExactSizeIterator<Item = [T; K]>,
+) -> [Bound<'py, PyArray1<T>>; K] {
+    let n = rows.len();
+    // SAFETY: every element is written below before the arrays reach Python.
+    let arrays: [Bound<'py, PyArray1<T>>; K] = std::array::from_fn(|_| unsafe { PyArray1::new(py, n, false) });
+    // SAFETY: the arrays are new, C-contiguous and not yet shared with anything.
+    let mut slices = arrays.each_ref().map(|a| unsafe { a.as_slice_mut() }.expect("a new array is contiguous"));
+    for (j, row) in rows.enumerate() {
+        for (value, slice) in row.into_iter().zip(&mut slices) {
+            slice[j] = value;
+        }
+    }
+    arrays
+}
+
+/// A new 1-D array of `values`.
+fn column<'py, T: numpy::Element + Copy>(
+    py: Python<'py>,
+    values: impl ExactSizeIterator<Item = T>,
+) -> Bound<'py, PyArray1<T>> {
+    let [array] = columns(py, values.map(|v| [v]));
+    array
 }
 
 fn stats_dict<'py>(py: Python<'py>, env: &CoreEnv) -> PyResult<Bound<'py, PyDict>> {
@@ -638,14 +678,14 @@ fn stats_dict<'py>(py: Python<'py>, env: &CoreEnv) -> PyResult<Bound<'py, PyDict
 
 type ObstacleTuple = (String, f64, f64, f64, f64);
 /// What `BatchEnv.step_autoreset` returns: (obs, rewards, terminated, truncated, restarted,
-/// final_obs, info).
+/// final_obs (None in "next_step" mode), info).
 type AutoresetStep<'py> = (
     Bound<'py, PyArray2<f32>>,
     Bound<'py, PyArray1<f64>>,
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyArray1<bool>>,
-    Bound<'py, PyArray2<f32>>,
+    Option<Bound<'py, PyArray2<f32>>>,
     Bound<'py, PyDict>,
 );
 /// What `BatchEnv.step_sb3` returns: (obs, rewards, dones, infos).
@@ -695,9 +735,11 @@ impl Env {
     }
 
     fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        let mut obs = vec![0.0f32; OBS_DIM];
-        self.env.observe(&mut obs);
-        obs.into_pyarray(py)
+        // SAFETY: `observe` writes every entry before the array reaches Python.
+        let obs = unsafe { PyArray1::<f32>::new(py, OBS_DIM, false) };
+        // SAFETY: the array is new, C-contiguous and not yet shared with anything.
+        self.env.observe(unsafe { obs.as_slice_mut() }.expect("a new array is contiguous"));
+        obs
     }
 
     /// Totals of the episode so far.
@@ -730,7 +772,7 @@ impl Env {
         if !(1..=100_000).contains(&k) {
             return Err(invalid("k", k, "[1, 100000]"));
         }
-        Ok(BatchEnv { batch: CoreBatch::new(vec![self.env.clone(); k], num_threads).map_err(to_py)? })
+        Ok(BatchEnv::from_core(CoreBatch::new(vec![self.env.clone(); k], num_threads).map_err(to_py)?))
     }
     #[getter]
     fn head(&self) -> (f64, f64) {
@@ -788,6 +830,15 @@ impl Env {
 #[pyclass(module = "snake_avoid._core")]
 struct BatchEnv {
     batch: CoreBatch,
+    /// Where the autoreset steps that return no final observations write them (N x D).
+    final_scratch: Vec<f32>,
+}
+
+impl BatchEnv {
+    fn from_core(batch: CoreBatch) -> Self {
+        let final_scratch = vec![0.0; batch.len() * OBS_DIM];
+        Self { batch, final_scratch }
+    }
 }
 
 type ResetSpec = (Option<f64>, Vec<ObstacleTuple>, f64);
@@ -832,26 +883,31 @@ impl BatchEnv {
     }
 
     /// The checked `BatchEnv::step_autoreset` behind `step_autoreset` and `step_sb3`, with the GIL
-    /// released: (obs, final_obs, outcomes).
-    fn run_autoreset(
+    /// released: the observations, written straight into a new array, and the outcomes. Final
+    /// observations go to `final_obs` (N x D), or to `final_scratch` if None.
+    fn run_autoreset<'py>(
         &mut self,
-        py: Python<'_>,
-        actions: &Bound<'_, PyAny>,
+        py: Python<'py>,
+        actions: &Bound<'py, PyAny>,
         mode: Autoreset,
         max_episode_steps: Option<u64>,
-    ) -> PyResult<(Vec<f32>, Vec<f32>, Vec<Outcome>)> {
+        final_obs: Option<&mut [f32]>,
+    ) -> PyResult<(Bound<'py, PyArray2<f32>>, Vec<Outcome>)> {
         let n = self.batch.len();
         let actions = action_rows(actions, n)?;
         if max_episode_steps == Some(0) {
             return Err(invalid("max_episode_steps", 0, "None or >= 1"));
         }
-        let mut obs = vec![0.0f32; n * OBS_DIM];
-        let mut final_obs = vec![0.0f32; n * OBS_DIM];
+        // SAFETY: the core writes every row, and the array reaches Python only after the step.
+        let obs = unsafe { PyArray2::<f32>::new(py, [n, OBS_DIM], false) };
+        // SAFETY: the array is new, C-contiguous and not yet shared with anything.
+        let obs_rows = unsafe { obs.as_slice_mut() }.expect("a new array is contiguous");
+        let final_rows = final_obs.unwrap_or(&mut self.final_scratch);
         let mut outcomes = vec![Outcome::default(); n];
         let batch = &mut self.batch;
-        py.detach(|| batch.step_autoreset(&actions, mode, max_episode_steps, &mut obs, &mut final_obs, &mut outcomes))
+        py.detach(|| batch.step_autoreset(&actions, mode, max_episode_steps, obs_rows, final_rows, &mut outcomes))
             .map_err(to_py)?;
-        Ok((obs, final_obs, outcomes))
+        Ok((obs, outcomes))
     }
 }
 
@@ -870,7 +926,7 @@ impl BatchEnv {
             };
             envs.push(env.map_err(to_py)?);
         }
-        Ok(Self { batch: CoreBatch::new(envs, num_threads).map_err(to_py)? })
+        Ok(Self::from_core(CoreBatch::new(envs, num_threads).map_err(to_py)?))
     }
 
     #[getter]
@@ -971,8 +1027,9 @@ impl BatchEnv {
     /// Step every env with `actions` (N x 3), restarting those whose episode ends (terminated,
     /// or truncated at `max_episode_steps`) in a scenario drawn from their source, in autoreset `mode`
     /// ("next_step" or "same_step"). Returns (obs, rewards, terminated, truncated, restarted,
-    /// final_obs, info): final_obs (N x D) holds the last observation of the envs that ended in a
-    /// same-step restart (zeros elsewhere); info as in `step`, read before any restart.
+    /// final_obs, info): in "same_step" mode final_obs (N x D) holds the last observation of the
+    /// envs that ended and restarted (zeros elsewhere), in "next_step" mode it is None; info as in
+    /// `step`, read before any restart.
     #[allow(clippy::type_complexity)]
     #[pyo3(signature = (actions, mode, max_episode_steps=None))]
     fn step_autoreset<'py>(
@@ -988,18 +1045,21 @@ impl BatchEnv {
             _ => return Err(invalid("mode", mode, "'next_step' or 'same_step'")),
         };
         let n = self.batch.len();
-        let (obs, final_obs, outcomes) = self.run_autoreset(py, actions, mode, max_episode_steps)?;
+        let final_obs = (mode == Autoreset::SameStep).then(|| PyArray2::<f32>::zeros(py, [n, OBS_DIM], false));
+        // SAFETY: the array is new, C-contiguous and not yet shared with anything.
+        let final_rows = final_obs.as_ref().map(|a| unsafe { a.as_slice_mut() }.expect("a new array is contiguous"));
+        let (obs, outcomes) = self.run_autoreset(py, actions, mode, max_episode_steps, final_rows)?;
         let infos: Vec<StepInfo> = outcomes.iter().map(|o| o.info).collect();
         let totals: Vec<EpisodeTotals> = outcomes.iter().map(|o| o.totals).collect();
         let info = info_columns(py, &infos, &totals)?;
-        let column = |f: fn(&Outcome) -> bool| outcomes.iter().map(f).collect::<Vec<bool>>().into_pyarray(py);
+        let flag = |f: fn(&Outcome) -> bool| column(py, outcomes.iter().map(f));
         Ok((
-            Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py),
-            infos.iter().map(StepInfo::reward).collect::<Vec<f64>>().into_pyarray(py),
-            column(|o| o.info.terminated),
-            column(|o| o.truncated),
-            column(|o| o.restarted),
-            Array2::from_shape_vec((n, OBS_DIM), final_obs).expect("n x D").into_pyarray(py),
+            obs,
+            column(py, infos.iter().map(StepInfo::reward)),
+            flag(|o| o.info.terminated),
+            flag(|o| o.truncated),
+            flag(|o| o.restarted),
+            final_obs,
             info,
         ))
     }
@@ -1020,7 +1080,8 @@ impl BatchEnv {
         max_episode_steps: Option<u64>,
     ) -> PyResult<Sb3Step<'py>> {
         let n = self.batch.len();
-        let (obs, final_obs, outcomes) = self.run_autoreset(py, actions, Autoreset::SameStep, max_episode_steps)?;
+        let (obs, outcomes) = self.run_autoreset(py, actions, Autoreset::SameStep, max_episode_steps, None)?;
+        let final_obs = &self.final_scratch;
         let mut infos = Vec::with_capacity(n);
         for (i, o) in outcomes.iter().enumerate() {
             let d = PyDict::new(py);
@@ -1043,9 +1104,9 @@ impl BatchEnv {
         }
         let infos = PyList::new(py, infos)?;
         Ok((
-            Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py),
-            outcomes.iter().map(|o| o.info.reward() as f32).collect::<Vec<f32>>().into_pyarray(py),
-            outcomes.iter().map(|o| o.info.terminated || o.truncated).collect::<Vec<bool>>().into_pyarray(py),
+            obs,
+            column(py, outcomes.iter().map(|o| o.info.reward() as f32)),
+            column(py, outcomes.iter().map(|o| o.info.terminated || o.truncated)),
             infos,
         ))
     }
