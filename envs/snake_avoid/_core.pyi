@@ -133,13 +133,13 @@ class BatchEnv:
     def source_state(self, i: int) -> _Pcg64State | None: ...
     def drawn_scenario(self, i: int) -> _DrawnTuple | None: ...
     def step_autoreset(
-        self, actions: npt.NDArray[np.float64], mode: str, max_episode_steps: int | None = None,
+        self, actions: npt.NDArray[np.float64] | npt.NDArray[np.float32], mode: str, max_episode_steps: int | None = None,
     ) -> tuple[
         npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_],
         npt.NDArray[np.bool_], npt.NDArray[np.float32] | None, dict[str, npt.NDArray[Any]]
     ]: ...
     def step_sb3(
-        self, actions: npt.NDArray[np.float64], max_episode_steps: int | None = None,
+        self, actions: npt.NDArray[np.float64] | npt.NDArray[np.float32], max_episode_steps: int | None = None,
     ) -> tuple[
         npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_], list[dict[str, Any]]
     ]: ...

@@ -336,6 +336,7 @@ impl Env {
 
     /// `steady` is that of `cfg.robot` and `cfg.nominal`, and `cfg` is valid.
     fn with_steady(cfg: EnvConfig, steady: Arc<SteadyGait>, scenario: Scenario, phase: f64) -> SimResult<Self> {
+        debug_assert!(*steady.robot() == cfg.robot && steady.gait() == cfg.nominal);
         let sim = start(&steady, &cfg, phase)?;
         let mut env = Self {
             steady,
@@ -656,11 +657,19 @@ mod tests {
             assert_eq!(format!("{a:?}"), format!("{b:?}"), "step {k}");
             assert_eq!(bits(&new), bits(&sibling), "state after step {k}");
             switches += a.is_ok_and(|info| info.switch_requested) as usize;
+            let (mut obs_new, mut obs_sibling) = ([0.0f32; OBS_DIM], [0.0f32; OBS_DIM]);
+            new.observe(&mut obs_new);
+            sibling.observe(&mut obs_sibling);
+            assert_eq!(obs_new.map(f32::to_bits), obs_sibling.map(f32::to_bits), "observation after step {k}");
             if new.is_done() {
                 break;
             }
         }
         assert!(switches > 0, "the episode must switch");
+        // A restart starts from the shared steady shapes.
+        new.reset(Some(scenario(0.9)), 4.1).unwrap();
+        sibling.reset(Some(scenario(0.9)), 4.1).unwrap();
+        assert_eq!(bits(&new), bits(&sibling), "state after a reset");
     }
 
     /// The AVX2 build of the step gives the portable build's results bit for bit, through

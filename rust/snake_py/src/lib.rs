@@ -628,20 +628,21 @@ fn set_columns<'py, T: numpy::Element + Copy, const K: usize>(
     Ok(())
 }
 
-/// K new 1-D arrays, the k-th of every row's k-th value, written straight into them in one pass
-/// over the rows.
+/// K new 1-D arrays, array k holding every row's k-th value, written straight into them in one
+/// pass over the rows.
 fn columns<'py, T: numpy::Element + Copy, const K: usize>(
     py: Python<'py>,
     rows: impl ExactSizeIterator<Item = [T; K]>,
 ) -> [Bound<'py, PyArray1<T>>; K] {
     let n = rows.len();
-    // SAFETY: every element is written below before the arrays reach Python.
+    // SAFETY: every element is written below, before the arrays reach Python.
     let arrays: [Bound<'py, PyArray1<T>>; K] = std::array::from_fn(|_| unsafe { PyArray1::new(py, n, false) });
-    // SAFETY: the arrays are new, C-contiguous and not yet shared with anything.
-    let mut slices = arrays.each_ref().map(|a| unsafe { a.as_slice_mut() }.expect("a new array is contiguous"));
+    let data = arrays.each_ref().map(|a| a.data());
     for (j, row) in rows.enumerate() {
-        for (value, slice) in row.into_iter().zip(&mut slices) {
-            slice[j] = value;
+        for (value, &column) in row.into_iter().zip(&data) {
+            // SAFETY: j < n, the length of these new, C-contiguous arrays that nothing else holds
+            // (written through the pointer: no reference to uninitialised memory).
+            unsafe { column.add(j).write(value) };
         }
     }
     arrays
@@ -735,9 +736,8 @@ impl Env {
     }
 
     fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        // SAFETY: `observe` writes every entry before the array reaches Python.
-        let obs = unsafe { PyArray1::<f32>::new(py, OBS_DIM, false) };
-        // SAFETY: the array is new, C-contiguous and not yet shared with anything.
+        let obs = PyArray1::<f32>::zeros(py, OBS_DIM, false);
+        // SAFETY: the array is new and C-contiguous, and nothing else holds it yet.
         self.env.observe(unsafe { obs.as_slice_mut() }.expect("a new array is contiguous"));
         obs
     }
@@ -898,11 +898,15 @@ impl BatchEnv {
         if max_episode_steps == Some(0) {
             return Err(invalid("max_episode_steps", 0, "None or >= 1"));
         }
-        // SAFETY: the core writes every row, and the array reaches Python only after the step.
-        let obs = unsafe { PyArray2::<f32>::new(py, [n, OBS_DIM], false) };
-        // SAFETY: the array is new, C-contiguous and not yet shared with anything.
+        let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);
+        // SAFETY: the array is new and C-contiguous, and nothing else holds it until it is returned
+        // (on error it is dropped unseen).
         let obs_rows = unsafe { obs.as_slice_mut() }.expect("a new array is contiguous");
-        let final_rows = final_obs.unwrap_or(&mut self.final_scratch);
+        let final_rows = final_obs.unwrap_or_else(|| {
+            // Zeros where the step writes no final observation, as in a new array.
+            self.final_scratch.fill(0.0);
+            &mut self.final_scratch
+        });
         let mut outcomes = vec![Outcome::default(); n];
         let batch = &mut self.batch;
         py.detach(|| batch.step_autoreset(&actions, mode, max_episode_steps, obs_rows, final_rows, &mut outcomes))
@@ -995,10 +999,8 @@ impl BatchEnv {
         .map_err(to_py)?;
         let totals: Vec<EpisodeTotals> = self.batch.envs().iter().map(CoreEnv::totals).collect();
         let info = info_columns(py, &infos, &totals)?;
-        let rewards: Vec<f64> = infos.iter().map(StepInfo::reward).collect();
-        let terminated: Vec<bool> = infos.iter().map(|i| i.terminated).collect();
         let obs = observed.then(|| Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py));
-        Ok((obs, rewards.into_pyarray(py), terminated.into_pyarray(py), info))
+        Ok((obs, column(py, infos.iter().map(StepInfo::reward)), column(py, infos.iter().map(|i| i.terminated)), info))
     }
 
     /// Env `i` draws its next episodes' scenarios from `family` with numpy's PCG64 in `state`
@@ -1046,7 +1048,8 @@ impl BatchEnv {
         };
         let n = self.batch.len();
         let final_obs = (mode == Autoreset::SameStep).then(|| PyArray2::<f32>::zeros(py, [n, OBS_DIM], false));
-        // SAFETY: the array is new, C-contiguous and not yet shared with anything.
+        // SAFETY: the array is new and C-contiguous, and nothing else holds it until it is returned
+        // (on error it is dropped unseen).
         let final_rows = final_obs.as_ref().map(|a| unsafe { a.as_slice_mut() }.expect("a new array is contiguous"));
         let (obs, outcomes) = self.run_autoreset(py, actions, mode, max_episode_steps, final_rows)?;
         let infos: Vec<StepInfo> = outcomes.iter().map(|o| o.info).collect();
