@@ -1,6 +1,6 @@
 //! Criterion benchmarks of the hot paths: one RK4 step of the controlled robot, the same with the
-//! per-step clearance check, one env step (a decision of 10 RK4 steps), a batch step and the
-//! observation.
+//! per-step clearance check, one env step (a decision of 10 RK4 steps), a batch step (steady, and
+//! with random actions and autoreset as an RL rollout drives it) and the observation.
 //!
 //! `cargo bench -p snake_core --bench step` runs the whole suite in about two minutes (short
 //! samples: the machine is shared, so compare medians, and prefer instruction counts for small
@@ -23,9 +23,12 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::{BenchmarkId, Criterion, SamplingMode, Throughput};
-use snake_core::batch::{BatchEnv, Command};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use snake_core::batch::{Autoreset, BatchEnv, Command, Outcome, ScenarioSource};
 use snake_core::env::{Env, EnvConfig, StepInfo, OBS_DIM};
 use snake_core::geometry::{clearance, Obstacle, Scenario, Shape};
+use snake_core::scenarios::{Family, Pcg64};
 use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator};
 
 const SIZES: [usize; 4] = [5, 10, 20, 40];
@@ -232,7 +235,52 @@ fn batch_step(c: &mut Criterion) {
     group.finish();
 }
 
-/// (e) `Env::observe` with three obstacles ahead, every slot filled (as in a slalom).
+/// (e) `BatchEnv::step_autoreset` (next-step autoreset) of N env steps on 1 and 2 threads with
+/// uniformly random actions in scenarios of the "mixed" family, as `train.benchmark` and an
+/// untrained policy drive it: about half the steps request a switch (3 more RK4 steps), episodes
+/// end every ~30 steps and restart inside the step, so env steps differ in cost and the threads
+/// finish at different times.
+fn batch_step_autoreset(c: &mut Criterion) {
+    let mut group = c.benchmark_group("batch_step_autoreset");
+    group
+        .sample_size(10)
+        .sampling_mode(SamplingMode::Flat)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(2));
+    let cfg = env_config();
+    for count in [16usize, 64] {
+        for threads in [1usize, 2] {
+            group.throughput(Throughput::Elements(count as u64));
+            let id = BenchmarkId::new(format!("threads{threads}"), count);
+            group.bench_function(id, |b| {
+                let envs: Vec<Env> =
+                    (0..count).map(|i| Env::new(cfg, env_scenario(), 0.1 * i as f64).expect("env")).collect();
+                let mut batch = BatchEnv::new(envs, threads).expect("batch");
+                for i in 0..count {
+                    let rng = Pcg64::from_numpy_state(i as u128 + 1, 2 * i as u128 + 1, false, 0);
+                    batch.set_source(i, ScenarioSource { family: Family::Mixed, rng });
+                }
+                let mut rng = ChaCha8Rng::seed_from_u64(7);
+                let actions: Vec<Vec<[f64; 3]>> = (0..256)
+                    .map(|_| (0..count).map(|_| std::array::from_fn(|_| rng.random_range(-1.0..1.0))).collect())
+                    .collect();
+                let (mut obs, mut final_obs) = (vec![0.0f32; count * OBS_DIM], vec![0.0f32; count * OBS_DIM]);
+                let mut outcomes = vec![Outcome::default(); count];
+                let mut k = 0;
+                b.iter(|| {
+                    k = (k + 1) % actions.len();
+                    batch
+                        .step_autoreset(&actions[k], Autoreset::NextStep, None, &mut obs, &mut final_obs, &mut outcomes)
+                        .expect("batch step");
+                    black_box(&obs);
+                });
+            });
+        }
+    }
+    group.finish();
+}
+
+/// (f) `Env::observe` with three obstacles ahead, every slot filled (as in a slalom).
 fn observe(c: &mut Criterion) {
     let mut group = c.benchmark_group("observe");
     group.sample_size(20).warm_up_time(Duration::from_millis(300)).measurement_time(Duration::from_secs(2));
@@ -311,6 +359,7 @@ fn main() {
     rk4_step_with_contact(&mut c);
     env_step(&mut c);
     batch_step(&mut c);
+    batch_step_autoreset(&mut c);
     observe(&mut c);
     c.final_summary();
 }
