@@ -222,7 +222,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--steps", type=int, help="env steps per repeat (default 2000; --quick 100)")
     p.add_argument("--repeats", type=int, help="repeats; the table shows the median (default 5; --quick 2)")
     p.add_argument("--ppo-steps", type=int, help="PPO timesteps per VecEnv (default 3 rollouts: 3 n_envs n_steps; --quick 1)")
-    p.add_argument("--vec-envs", type=int, nargs="+", default=[1, 8, 64], help="num_envs of the vector env (default 1 8 64)")
+    p.add_argument("--vec-envs", type=int, nargs="+", default=[1, 8, 16, 64], help="num_envs of the vector env (default 1 8 16 64)")
     p.add_argument("--seed", type=int, default=0, help="seed of envs, action spaces and PPO (default 0)")
     p.add_argument("--out", type=Path, default=Path("bench_out/benchmark.json"), help="JSON output (default bench_out/benchmark.json)")
     p.add_argument("--quick", action="store_true", help="smoke run: few steps and repeats, one rollout, no SubprocVecEnv")
