@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import math
 import pickle
+import threading
 from pathlib import Path
 from typing import Any, Callable
 
@@ -15,7 +16,7 @@ import pytest
 
 import snake_avoid
 from helpers import NOMINAL, PASS_SCENARIO, assert_identical, env_rollout, episode_digest, random_actions, run_python
-from snake_avoid import InvalidParameterError
+from snake_avoid import InvalidParameterError, _core
 from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.scenarios import FAMILIES, Obstacle, Scenario, draw_set, load, sample, save
 
@@ -269,6 +270,24 @@ def test_sample_draws_what_the_generator_calls_draw(family: str, bit_generator: 
         # The generators continue alike, 32-bit draws first (they use a buffered half, if any).
         assert ours.integers(0, 2**32, 3).tolist() == theirs.integers(0, 2**32, 3).tolist()
         assert ours.random(3).tolist() == theirs.random(3).tolist()
+
+
+def test_core_draws_wait_for_the_bit_generators_lock() -> None:
+    """The core draws under the bit generator's lock, as numpy's own draws do: while another
+    thread holds it (as numpy's bulk draws do with the GIL released), a draw waits, then draws
+    what it would have drawn, and leaves the lock free."""
+    rng = np.random.default_rng(5)
+    expected = sample("mixed", np.random.default_rng(5))
+    drawn: list[Scenario] = []
+    worker = threading.Thread(target=lambda: drawn.append(Scenario.from_drawn(_core.sample_scenario("mixed", rng.bit_generator))))
+    with rng.bit_generator.lock:
+        worker.start()
+        worker.join(timeout=0.2)
+        assert worker.is_alive() and not drawn, "the draw must wait for the lock"
+    worker.join(timeout=10.0)
+    assert drawn == [expected]
+    assert rng.bit_generator.lock.acquire(blocking=False), "the draw must release the lock"
+    rng.bit_generator.lock.release()
 
 
 def test_sample_refuses_what_is_not_a_generator() -> None:

@@ -185,8 +185,8 @@ def sample(family: str, rng: np.random.Generator) -> Scenario:
         raise InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
     if not isinstance(rng, np.random.Generator):
         raise InvalidParameterError(f"invalid rng = {rng!r}: allowed a numpy Generator")
-    with rng.bit_generator.lock:  # as the Generator's own calls do: the core calls its C functions
-        return Scenario.from_drawn(_core.sample_scenario(family, rng.bit_generator))
+    # The core draws through the bit generator's C functions, holding its lock.
+    return Scenario.from_drawn(_core.sample_scenario(family, rng.bit_generator))
 
 
 def draw_set(family: str, count: int, seed: int) -> list[Scenario]:

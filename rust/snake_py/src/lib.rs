@@ -367,23 +367,33 @@ fn family_from(name: &str) -> PyResult<Family> {
     Family::from_name(name).map_err(to_py)
 }
 
-/// Draw a scenario of `family` with numpy's `bit_generator` (the caller holds its lock), as a
-/// drawn tuple (see `DrawnTuple`).
+/// Draw a scenario of `family` with numpy's `bit_generator`, holding its lock as numpy's own
+/// draws do, as a drawn tuple (see `DrawnTuple`).
 #[pyfunction]
 fn sample_scenario(family: &str, bit_generator: &Bound<'_, PyAny>) -> PyResult<DrawnTuple> {
     let family = family_from(family)?;
+    let py = bit_generator.py();
+    let not_a_bit_generator =
+        || invalid("bit_generator", bit_generator, "a numpy BitGenerator (Generator.bit_generator)");
     let capsule = bit_generator
-        .getattr(intern!(bit_generator.py(), "capsule"))
+        .getattr(intern!(py, "capsule"))
         .ok()
         .and_then(|c| c.cast_into::<PyCapsule>().ok())
-        .ok_or_else(|| invalid("bit_generator", bit_generator, "a numpy BitGenerator (Generator.bit_generator)"))?;
+        .ok_or_else(not_a_bit_generator)?;
+    let lock = bit_generator.getattr(intern!(py, "lock")).map_err(|_| not_a_bit_generator())?;
     let bitgen = capsule.pointer_checked(Some(c"BitGenerator"))?;
     // SAFETY: a capsule named "BitGenerator" holds numpy's bitgen_t, valid while the bit
-    // generator lives: `bit_generator` is borrowed for this call, which runs no Python code.
+    // generator lives: `bit_generator` is borrowed for this call, which runs no Python code
+    // while it draws.
     let bitgen = unsafe { &*bitgen.as_ptr().cast::<NumpyBitGen>() };
     let mut draws = NumpyDraws::new(bitgen)
         .ok_or_else(|| invalid("bit_generator", bit_generator, "a bit generator with its C functions set"))?;
-    Ok(drawn_tuple(&scenarios::sample(family, &mut draws)))
+    // Another thread may be drawing from it with the GIL released (numpy's bulk draws do), under
+    // the lock; `acquire` waits for it with the GIL released.
+    lock.call_method0(intern!(py, "acquire"))?;
+    let drawn = scenarios::sample(family, &mut draws);
+    lock.call_method0(intern!(py, "release"))?;
+    Ok(drawn_tuple(&drawn))
 }
 
 /// The ranges the scenario families draw from: {name: (low, high)}, with `rect_probability`
