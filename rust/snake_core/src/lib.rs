@@ -32,5 +32,5 @@ pub mod trace;
 pub use error::{SimError, SimResult};
 pub use params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 pub use sim::{Diagnostics, Infeasible, PendingSwitch, Simulator};
-pub use steady::SteadyGait;
+pub use steady::{FollowScratch, SteadyGait};
 pub use trace::{Serpenoid, SwitchRule, Trace};

@@ -12,7 +12,7 @@ use crate::dynamics::{accelerations, evaluate_links, kinetic_energy, Links, Scra
 use crate::error::{check_range, SimError, SimResult};
 use crate::fastmath::{self, MulAdd, NearRef, Separate};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
-use crate::steady::SteadyGait;
+use crate::steady::{FollowScratch, SteadyGait};
 use crate::trace::{Serpenoid, SwitchRule, Trace};
 
 /// Indices into the state vector.
@@ -371,6 +371,8 @@ pub struct Simulator {
     pending: Option<PendingSwitch>,
     scratch: Scratch,
     rk: Rk4,
+    /// For a restart's follow to the steady shape.
+    follow: FollowScratch,
 }
 
 impl Simulator {
@@ -411,6 +413,7 @@ impl Simulator {
             pending: None,
             scratch: Scratch::new(robot.n),
             rk: Rk4::new(len),
+            follow: FollowScratch::new(robot.n),
         };
         sim.restart(steady, ctrl, integ, phase, head)?;
         Ok(sim)
@@ -448,7 +451,7 @@ impl Simulator {
         state[Y] = head[1];
         state[V] = ctrl.speed;
         state[OMEGA] = serp.angle_derivs(0.0).1 * ctrl.speed;
-        steady.body_angles(phase, &mut state[THETA..THETA + robot.n]);
+        steady.body_angles(phase, &mut state[THETA..THETA + robot.n], &mut self.follow);
         for copy in [&mut self.next, &mut self.saved, &mut self.mid] {
             copy.copy_from_slice(state);
         }

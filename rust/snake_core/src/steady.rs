@@ -39,12 +39,13 @@ impl SteadyGait {
         let spacing = serp.cycle_length() / samples as f64;
         let n = robot.n;
         let mut theta = vec![serp.angle(-lead_in); n];
-        follow(&robot, &serp, -lead_in, 0.0, &mut theta);
+        let mut scratch = FollowScratch::new(n);
+        follow(&robot, &serp, -lead_in, 0.0, &mut theta, &mut scratch);
         let mut shapes = Vec::with_capacity(samples * n);
         for j in 0..samples {
             if j > 0 {
                 let s = j as f64 * spacing;
-                follow(&robot, &serp, s - spacing, s, &mut theta);
+                follow(&robot, &serp, s - spacing, s, &mut theta, &mut scratch);
             }
             shapes.extend_from_slice(&theta);
         }
@@ -58,27 +59,46 @@ impl SteadyGait {
         self.gait
     }
 
-    /// Link angles (n) of the steady body with the head at phase `psi` (theta_d = w sin(psi)).
-    pub fn body_angles(&self, psi: f64, theta: &mut [f64]) {
+    /// Link angles (n) of the steady body with the head at phase `psi` (theta_d = w sin(psi)),
+    /// with `scratch` made for this robot's n (no allocation).
+    pub fn body_angles(&self, psi: f64, theta: &mut [f64], scratch: &mut FollowScratch) {
         let n = self.robot.n;
         let serp = Serpenoid::new(self.gait, 0.0);
         // The head at phase psi is at arc length psi / k of the phase-0 serpenoid.
         let s = psi.rem_euclid(TAU) / serp.k;
         let j = ((s / self.spacing) as usize).min(self.shapes.len() / n - 1);
         theta.copy_from_slice(&self.shapes[j * n..(j + 1) * n]);
-        follow(&self.robot, &serp, j as f64 * self.spacing, s, theta);
+        follow(&self.robot, &serp, j as f64 * self.spacing, s, theta, scratch);
         theta[0] = Serpenoid::new(self.gait, psi).angle(0.0);
+    }
+}
+
+/// Buffers of a follow along the trace: RK4's four stage rates and a stage's angles, n each.
+#[derive(Debug, Clone)]
+pub struct FollowScratch(Vec<f64>);
+
+impl FollowScratch {
+    pub fn new(n: usize) -> Self {
+        Self(vec![0.0; 5 * n])
     }
 }
 
 /// Follow the head along `gait` from arc length `from` to `to` (RK4 in arc length, steps of at
 /// most l / 40: RK4's error in the shape is then below 1e-7 rad), carrying the link angles
 /// `theta` with it; theta[0] is the trace's angle.
-fn follow(robot: &RobotParams, gait: &Serpenoid, from: f64, to: f64, theta: &mut [f64]) {
-    follow_in_steps(robot, gait, from, to, 0.025 * robot.l, theta)
+fn follow(robot: &RobotParams, gait: &Serpenoid, from: f64, to: f64, theta: &mut [f64], scratch: &mut FollowScratch) {
+    follow_in_steps(robot, gait, from, to, 0.025 * robot.l, theta, scratch)
 }
 
-fn follow_in_steps(robot: &RobotParams, gait: &Serpenoid, from: f64, to: f64, max_ds: f64, theta: &mut [f64]) {
+fn follow_in_steps(
+    robot: &RobotParams,
+    gait: &Serpenoid,
+    from: f64,
+    to: f64,
+    max_ds: f64,
+    theta: &mut [f64],
+    scratch: &mut FollowScratch,
+) {
     let n = robot.n;
     let l = robot.l;
     let steps = ((to - from) / max_ds).ceil() as usize;
@@ -102,8 +122,11 @@ fn follow_in_steps(robot: &RobotParams, gait: &Serpenoid, from: f64, to: f64, ma
     };
     let mut s = from;
     theta[0] = gait.angle(s);
-    let (mut k1, mut k2, mut k3, mut k4, mut tmp) =
-        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let (k1, rest) = scratch.0.split_at_mut(n);
+    let (k2, rest) = rest.split_at_mut(n);
+    let (k3, rest) = rest.split_at_mut(n);
+    let (k4, tmp) = rest.split_at_mut(n);
+    let tmp = &mut tmp[..n];
     for _ in 0..steps {
         let stage = |th: &[f64], k: &[f64], h: f64, sh: f64, out: &mut [f64]| {
             for i in 0..n {
@@ -111,13 +134,13 @@ fn follow_in_steps(robot: &RobotParams, gait: &Serpenoid, from: f64, to: f64, ma
             }
             out[0] = gait.angle(sh);
         };
-        rates(s, theta, &mut k1);
-        stage(theta, &k1, 0.5 * ds, s + 0.5 * ds, &mut tmp);
-        rates(s + 0.5 * ds, &tmp, &mut k2);
-        stage(theta, &k2, 0.5 * ds, s + 0.5 * ds, &mut tmp);
-        rates(s + 0.5 * ds, &tmp, &mut k3);
-        stage(theta, &k3, ds, s + ds, &mut tmp);
-        rates(s + ds, &tmp, &mut k4);
+        rates(s, theta, k1);
+        stage(theta, k1, 0.5 * ds, s + 0.5 * ds, tmp);
+        rates(s + 0.5 * ds, tmp, k2);
+        stage(theta, k2, 0.5 * ds, s + 0.5 * ds, tmp);
+        rates(s + 0.5 * ds, tmp, k3);
+        stage(theta, k3, ds, s + ds, tmp);
+        rates(s + ds, tmp, k4);
         for i in 1..n {
             theta[i] += ds / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
         }
@@ -147,11 +170,19 @@ mod tests {
             let steady = SteadyGait::new(robot, gait).unwrap();
             for psi in [0.0, 0.7, 3.0, -2.2, std::f64::consts::TAU - 1e-4, 1e5] {
                 let (mut sampled, mut direct) = (vec![0.0; n], vec![0.0; n]);
-                steady.body_angles(psi, &mut sampled);
+                steady.body_angles(psi, &mut sampled, &mut FollowScratch::new(n));
                 let serp = Serpenoid::new(gait, psi);
                 let lead_in = 8.0 * robot.body_length();
                 direct.fill(serp.angle(-lead_in));
-                follow_in_steps(&robot, &serp, -lead_in, 0.0, 0.003125 * robot.l, &mut direct);
+                follow_in_steps(
+                    &robot,
+                    &serp,
+                    -lead_in,
+                    0.0,
+                    0.003125 * robot.l,
+                    &mut direct,
+                    &mut FollowScratch::new(n),
+                );
                 let worst = worst_gap(&sampled, &direct);
                 assert!(worst < 1e-7, "n = {n}, L = {quarter_length}, psi = {psi}: {worst:e}");
                 assert_eq!(sampled[0], serp.angle(0.0));
@@ -166,10 +197,11 @@ mod tests {
         let robot = RobotParams::default();
         let steady = SteadyGait::new(robot, Gait::default()).unwrap();
         let (mut a, mut b) = (vec![0.0; robot.n], vec![0.0; robot.n]);
-        steady.body_angles(0.0, &mut a);
+        let scratch = &mut FollowScratch::new(robot.n);
+        steady.body_angles(0.0, &mut a, scratch);
         assert_eq!(a[1..], steady.shapes[1..robot.n]);
-        steady.body_angles(1.3, &mut a);
-        steady.body_angles(1.3 + TAU, &mut b);
+        steady.body_angles(1.3, &mut a, scratch);
+        steady.body_angles(1.3 + TAU, &mut b, scratch);
         assert!(worst_gap(&a, &b) < 1e-12);
     }
 }

@@ -1,6 +1,7 @@
-//! The hot path allocates nothing: `Simulator::step` without a pending switch, and `Env::step`
-//! with an action that does not switch followed by its observation, counted by a global
-//! allocator (per thread, so that tests running in parallel do not disturb each other).
+//! The hot path allocates nothing: `Simulator::step` without a pending switch, `Env::step`
+//! with an action that does not switch followed by its observation, and an episode's restart,
+//! counted by a global allocator (per thread, so that tests running in parallel do not disturb
+//! each other).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
@@ -103,4 +104,17 @@ fn env_steps_without_a_switch_do_not_allocate() {
         "{count} allocations in 20 observed env steps ({} RK4 steps)",
         20 * EnvConfig::default().decision_steps
     );
+}
+
+#[test]
+fn episode_restarts_do_not_allocate() {
+    // An episode restart reuses the env's buffers, its follow to the steady shape included.
+    let obstacles = vec![Obstacle { center: [0.4, 7.0], shape: Shape::Circle { radius: 0.5 } }];
+    let mut env = Env::new(EnvConfig::default(), Scenario::new(Some(4.0), obstacles).unwrap(), 0.0).unwrap();
+    let count = allocations_in(|| {
+        for k in 0..20 {
+            env.reset(None, 0.37 * k as f64).unwrap();
+        }
+    });
+    assert_eq!(count, 0, "{count} allocations in 20 restarts");
 }
