@@ -192,8 +192,10 @@ proptest! {
         let singular = b.clone().insert_column(b.ncols(), 0.0).singular_values();
         let (smax, smin) = (singular.max(), singular.min());
         prop_assert!((mat(&terms.gram) - Matrix2::from_iterator(gram.iter().copied())).norm() <= 1e-13 * gram.norm());
-        // Squares: G's smaller eigenvalue carries an absolute round-off of order eps |G|.
-        prop_assert!(close(terms.sigma_min().powi(2), smin * smin, 1e-14 * smax * smax), "{} vs {} (max {})", terms.sigma_min(), smin, smax);
+        // Squares: G's smaller eigenvalue carries an absolute round-off of order eps |G|, and
+        // so does the SVD's (up to 46 eps smax^2 in 20,000 cases: a bound of 45 failed about
+        // once in a few hundred runs).
+        prop_assert!(close(terms.sigma_min().powi(2), smin * smin, 1e-13 * smax * smax), "{} vs {} (max {})", terms.sigma_min(), smin, smax);
     }
 }
 
