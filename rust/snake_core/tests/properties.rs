@@ -193,8 +193,8 @@ proptest! {
         let (smax, smin) = (singular.max(), singular.min());
         prop_assert!((mat(&terms.gram) - Matrix2::from_iterator(gram.iter().copied())).norm() <= 1e-13 * gram.norm());
         // Squares: G's smaller eigenvalue carries an absolute round-off of order eps |G|, and
-        // so does the SVD's (up to 46 eps smax^2 in 20,000 cases: a bound of 45 failed about
-        // once in a few hundred runs).
+        // so does the SVD's: up to 46 eps smax^2 in 20,000 cases, one of them past the old bound
+        // of 1e-14 = 45 eps (at 256 cases a run, about one run in 80 failed).
         prop_assert!(close(terms.sigma_min().powi(2), smin * smin, 1e-13 * smax * smax), "{} vs {} (max {})", terms.sigma_min(), smin, smax);
     }
 }
