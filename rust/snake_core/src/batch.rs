@@ -10,7 +10,7 @@
 use crate::env::{Env, EpisodeTotals, StepInfo, OBS_DIM};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
-use crate::scenarios::{sample, DrawnScenario, Family, Pcg64};
+use crate::scenarios::{sample_into, DrawnScenario, Family, Pcg64};
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -48,15 +48,21 @@ struct Episodes {
     /// None when the episode's scenario was given (`Command::Reset`), not drawn.
     drawn: Option<DrawnScenario>,
     restart_due: bool,
+    /// Storage for the next draw, traded with `drawn`'s, so that a restart allocates nothing.
+    spare: DrawnScenario,
 }
 
 impl Episodes {
     /// Start a new episode of `env` in a scenario drawn from the source.
     fn restart(&mut self, env: &mut Env) -> SimResult<()> {
         let source = self.source.as_mut().expect("checked: every restarting env has a source");
-        let drawn = sample(source.family, &mut source.rng);
-        env.reset(Some(drawn.scenario()), drawn.phase)?;
-        self.drawn = Some(drawn);
+        sample_into(source.family, &mut source.rng, &mut self.spare);
+        let next = &self.spare;
+        env.reset_in(next.corridor_half_width(), &next.obstacles, next.phase)?;
+        match &mut self.drawn {
+            Some(drawn) => std::mem::swap(drawn, &mut self.spare),
+            None => self.drawn = Some(std::mem::take(&mut self.spare)),
+        }
         Ok(())
     }
 }
@@ -206,7 +212,9 @@ impl BatchEnv {
             let result = match command {
                 Command::Step(a) => env.step(*a).map(|i| *info = i),
                 Command::Reset(scenario, phase) => {
-                    episodes.drawn = None;
+                    if let Some(drawn) = episodes.drawn.take() {
+                        episodes.spare = drawn; // its storage, for the next draw
+                    }
                     env.reset(Some(scenario.clone()), *phase)
                 }
                 Command::Restart => episodes.restart(env),
@@ -428,6 +436,7 @@ mod tests {
     use super::*;
     use crate::env::EnvConfig;
     use crate::geometry::{Obstacle, Shape};
+    use crate::scenarios::sample;
 
     fn scenario(x: f64) -> Scenario {
         Scenario::new(None, vec![Obstacle { center: [x, 4.0], shape: Shape::Circle { radius: 0.3 } }]).expect("valid")

@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use crate::error::{check_range, SimError, SimResult};
 use crate::fastmath;
-use crate::geometry::{clearance, Clearance, Scenario, Shape};
+use crate::geometry::{clearance, Clearance, Obstacle, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
 use crate::steady::SteadyGait;
@@ -356,12 +356,28 @@ impl Env {
 
     /// Start a new episode (optionally in a new scenario). On error nothing changes.
     pub fn reset(&mut self, scenario: Option<Scenario>, phase: f64) -> SimResult<()> {
-        self.sim.restart(&self.steady, self.cfg.ctrl, self.cfg.integ, phase, [0.0, 0.0])?;
-        center_on_course(&mut self.sim);
+        self.restart_robot(phase)?;
         if let Some(s) = scenario {
             self.scenario = s;
         }
         self.begin_episode();
+        Ok(())
+    }
+
+    /// `reset` in the scenario `Scenario::new(corridor_half_width, obstacles)`, built in this
+    /// env's storage (no allocation once it has held as many obstacles). On error nothing changes.
+    pub fn reset_in(&mut self, corridor_half_width: Option<f64>, obstacles: &[Obstacle], phase: f64) -> SimResult<()> {
+        Scenario::check(corridor_half_width, obstacles)?;
+        self.restart_robot(phase)?;
+        self.scenario.assign_checked(corridor_half_width, obstacles);
+        self.begin_episode();
+        Ok(())
+    }
+
+    /// The robot at the start of an episode with gait phase `phase`. On error nothing changes.
+    fn restart_robot(&mut self, phase: f64) -> SimResult<()> {
+        self.sim.restart(&self.steady, self.cfg.ctrl, self.cfg.integ, phase, [0.0, 0.0])?;
+        center_on_course(&mut self.sim);
         Ok(())
     }
 

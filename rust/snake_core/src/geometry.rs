@@ -120,6 +120,13 @@ pub struct Scenario {
 
 impl Scenario {
     pub fn new(corridor_half_width: Option<f64>, mut obstacles: Vec<Obstacle>) -> SimResult<Self> {
+        Self::check(corridor_half_width, &obstacles)?;
+        sort_by_y(&mut obstacles);
+        Ok(Self { corridor_half_width, obstacles })
+    }
+
+    /// Whether `new` accepts these arguments.
+    pub fn check(corridor_half_width: Option<f64>, obstacles: &[Obstacle]) -> SimResult<()> {
         if let Some(w) = corridor_half_width {
             check_range("corridor_width", 2.0 * w, 0.2, 1e3)?;
         }
@@ -130,12 +137,22 @@ impl Scenario {
                 allowed: "at most 64".into(),
             });
         }
-        for o in &obstacles {
-            o.validate()?;
-        }
-        obstacles.sort_by(|a, b| a.center[1].total_cmp(&b.center[1]));
-        Ok(Self { corridor_half_width, obstacles })
+        obstacles.iter().try_for_each(Obstacle::validate)
     }
+
+    /// Become the scenario `new` gives for these (checked) arguments, in this one's storage: no
+    /// allocation once it has held as many obstacles.
+    pub(crate) fn assign_checked(&mut self, corridor_half_width: Option<f64>, obstacles: &[Obstacle]) {
+        self.corridor_half_width = corridor_half_width;
+        self.obstacles.clear();
+        self.obstacles.extend_from_slice(obstacles);
+        sort_by_y(&mut self.obstacles);
+    }
+}
+
+/// Obstacles in course order (a stable sort: equal y keep their order).
+fn sort_by_y(obstacles: &mut [Obstacle]) {
+    obstacles.sort_by(|a, b| a.center[1].total_cmp(&b.center[1]));
 }
 
 /// Clearance of the body at one instant.

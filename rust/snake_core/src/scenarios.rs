@@ -167,42 +167,61 @@ pub struct DrawnScenario {
 impl DrawnScenario {
     /// The geometry the environment steps in.
     pub fn scenario(&self) -> Scenario {
-        let scenario = Scenario::new(self.corridor_width.map(|w| 0.5 * w), self.obstacles.clone());
+        let scenario = Scenario::new(self.corridor_half_width(), self.obstacles.clone());
         scenario.expect("drawn scenarios lie within the valid ranges")
+    }
+
+    pub fn corridor_half_width(&self) -> Option<f64> {
+        self.corridor_width.map(|w| 0.5 * w)
+    }
+}
+
+impl Default for DrawnScenario {
+    /// An open field without obstacles: storage for `sample_into`.
+    fn default() -> Self {
+        Self { family: Family::Open, phase: 0.0, corridor_width: None, obstacles: Vec::new() }
     }
 }
 
 /// Draw a scenario of `family`.
 pub fn sample(family: Family, draws: &mut impl RawDraws) -> DrawnScenario {
+    let mut out = DrawnScenario::default();
+    sample_into(family, draws, &mut out);
+    out
+}
+
+/// `sample` into `out`, in its storage: no allocation once it has held as many obstacles.
+pub fn sample_into(family: Family, draws: &mut impl RawDraws, out: &mut DrawnScenario) {
     let family = match family {
         Family::Mixed => [Family::Open, Family::Corridor, Family::Slalom][draws.integer_below(3) as usize],
         f => f,
     };
-    let phase = draws.uniform((0.0, 2.0 * PI));
-    let (corridor_width, obstacles) = match family {
+    out.family = family;
+    out.phase = draws.uniform((0.0, 2.0 * PI));
+    out.obstacles.clear();
+    match family {
         Family::Open => {
+            out.corridor_width = None;
             let y = draws.uniform(OBSTACLE_Y);
-            (None, vec![obstacle(draws, y, None)])
+            out.obstacles.push(obstacle(draws, y, None));
         }
         Family::Corridor => {
             let width = draws.uniform(CORRIDOR_WIDTH);
+            out.corridor_width = Some(width);
             let y = draws.uniform(OBSTACLE_Y);
-            (Some(width), vec![obstacle(draws, y, Some(0.5 * width))])
+            out.obstacles.push(obstacle(draws, y, Some(0.5 * width)));
         }
         _ => {
+            out.corridor_width = None;
             let mut y = draws.uniform(SLALOM_FIRST_Y);
-            let mut obstacles = Vec::with_capacity(SLALOM_COUNT);
             for _ in 0..SLALOM_COUNT {
-                obstacles.push(obstacle(draws, y, None));
+                out.obstacles.push(obstacle(draws, y, None));
                 y += draws.uniform(SLALOM_SPACING);
             }
-            (None, obstacles)
         }
-    };
-    DrawnScenario { family, phase, corridor_width, obstacles }
+    }
 }
 
-/// One obstacle centred at height y; with `inside` = W/2 it lies wholly within the corridor.
 fn obstacle(draws: &mut impl RawDraws, y: f64, inside: Option<f64>) -> Obstacle {
     let is_rect = draws.next_double() < RECT_PROBABILITY;
     let (shape, half) = if is_rect {

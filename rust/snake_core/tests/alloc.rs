@@ -1,13 +1,15 @@
 //! The hot path allocates nothing: `Simulator::step` without a pending switch, `Env::step`
-//! with an action that does not switch followed by its observation, and an episode's restart,
-//! counted by a global allocator (per thread, so that tests running in parallel do not disturb
-//! each other).
+//! with an action that does not switch followed by its observation, an episode's restart, and a
+//! single-threaded batch step that restarts envs in drawn scenarios, counted by a global
+//! allocator (per thread, so that tests running in parallel do not disturb each other).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use snake_core::env::{Env, EnvConfig};
+use snake_core::batch::{Autoreset, BatchEnv, Outcome, ScenarioSource};
+use snake_core::env::{Env, EnvConfig, OBS_DIM};
 use snake_core::geometry::{Obstacle, Scenario, Shape};
+use snake_core::scenarios::{Family, Pcg64};
 use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator};
 
 struct Counting;
@@ -87,7 +89,7 @@ fn env_steps_without_a_switch_do_not_allocate() {
     let mut env = Env::new(EnvConfig::default(), scenario, 0.0).unwrap();
     let no_switch = [0.0, 0.0, -1.0];
     let mut infos = Vec::with_capacity(20);
-    let mut obs = vec![0.0f32; snake_core::env::OBS_DIM];
+    let mut obs = vec![0.0f32; OBS_DIM];
     let count = allocations_in(|| {
         for _ in 0..20 {
             infos.push(env.step(no_switch).unwrap());
@@ -117,4 +119,40 @@ fn episode_restarts_do_not_allocate() {
         }
     });
     assert_eq!(count, 0, "{count} allocations in 20 restarts");
+}
+
+#[test]
+fn batch_steps_with_drawn_restarts_do_not_allocate() {
+    // One thread (a pool's bookkeeping allocates), episodes truncated after 3 steps: every fourth
+    // step restarts each env in a newly drawn scenario, its storage reused once a slalom (the most
+    // obstacles) has been drawn into each of its buffers.
+    let count = 4;
+    let envs = (0..count)
+        .map(|i| {
+            let obstacles = vec![Obstacle { center: [0.4, 7.0 + i as f64], shape: Shape::Circle { radius: 0.5 } }];
+            Env::new(EnvConfig::default(), Scenario::new(None, obstacles).unwrap(), 0.0).unwrap()
+        })
+        .collect();
+    let mut batch = BatchEnv::new(envs, 1).unwrap();
+    for i in 0..count {
+        let rng = Pcg64::from_numpy_state(i as u128 + 11, 2 * i as u128 + 1, false, 0);
+        batch.set_source(i, ScenarioSource { family: Family::Mixed, rng });
+    }
+    let actions = vec![[0.0, 0.0, -1.0]; count];
+    let (mut obs, mut final_obs) = (vec![0.0f32; count * OBS_DIM], vec![0.0f32; count * OBS_DIM]);
+    let mut outcomes = vec![Outcome::default(); count];
+    let mut restarts = 0;
+    let mut run = |steps: usize, restarts: &mut usize| {
+        for _ in 0..steps {
+            batch
+                .step_autoreset(&actions, Autoreset::NextStep, Some(3), &mut obs, &mut final_obs, &mut outcomes)
+                .unwrap();
+            *restarts += outcomes.iter().filter(|o| o.restarted).count();
+        }
+    };
+    run(200, &mut restarts);
+    restarts = 0;
+    let allocations = allocations_in(|| run(200, &mut restarts));
+    assert!(restarts >= 150, "{restarts} restarts");
+    assert_eq!(allocations, 0, "{allocations} allocations in 200 batch steps with {restarts} restarts");
 }
