@@ -58,7 +58,7 @@ impl Episodes {
         let source = self.source.as_mut().expect("checked: every restarting env has a source");
         sample_into(source.family, &mut source.rng, &mut self.spare);
         let next = &self.spare;
-        env.reset_in(next.corridor_half_width(), &next.obstacles, next.phase)?;
+        env.reset_into(next.corridor_half_width(), &next.obstacles, next.phase)?;
         match &mut self.drawn {
             Some(drawn) => std::mem::swap(drawn, &mut self.spare),
             None => self.drawn = Some(std::mem::take(&mut self.spare)),
@@ -211,12 +211,12 @@ impl BatchEnv {
             }
             let result = match command {
                 Command::Step(a) => env.step(*a).map(|i| *info = i),
-                Command::Reset(scenario, phase) => {
+                Command::Reset(scenario, phase) => env.reset(Some(scenario.clone()), *phase).map(|()| {
+                    // The episode's scenario is given, not drawn (kept as storage for the next draw).
                     if let Some(drawn) = episodes.drawn.take() {
-                        episodes.spare = drawn; // its storage, for the next draw
+                        episodes.spare = drawn;
                     }
-                    env.reset(Some(scenario.clone()), *phase)
-                }
+                }),
                 Command::Restart => episodes.restart(env),
                 Command::Observe => Ok(()),
             };
@@ -540,5 +540,28 @@ mod tests {
         assert!(matches!(result, Err(SimError::InvalidParam { name: "scenario source", .. })), "{result:?}");
         assert!(batch.envs().iter().all(|e| e.stats().steps == 0));
         assert_eq!(batch.source(0), Some(&source(3)), "nothing drawn");
+    }
+
+    /// The drawn scenario an env reports follows its episodes: a restart's draw; kept through a
+    /// refused reset (the env keeps its episode); none after a reset in a given scenario.
+    #[test]
+    fn drawn_scenario_follows_restarts_and_resets() {
+        let mut batch = BatchEnv::new(vec![env(1.5)], 1).expect("batch");
+        batch.set_source(0, source(5));
+        let (mut obs, mut infos) = (vec![0.0f32; OBS_DIM], vec![StepInfo::default()]);
+        batch.step(&[Command::Restart], &mut obs, &mut infos).expect("restart");
+        let drawn = sample(Family::Mixed, &mut source(5).rng);
+        assert_eq!(batch.drawn_scenario(0), Some(&drawn));
+        assert_eq!(batch.envs()[0].scenario(), &drawn.scenario());
+        let refused = batch.step(&[Command::Reset(scenario(0.5), 1e7)], &mut obs, &mut infos);
+        assert!(matches!(refused, Err(SimError::InvalidParam { name: "phase", .. })), "{refused:?}");
+        assert_eq!(batch.drawn_scenario(0), Some(&drawn));
+        assert_eq!(batch.envs()[0].scenario(), &drawn.scenario());
+        batch.step(&[Command::Reset(scenario(0.5), 0.2)], &mut obs, &mut infos).expect("reset");
+        assert_eq!(batch.drawn_scenario(0), None);
+        batch.step(&[Command::Restart], &mut obs, &mut infos).expect("restart");
+        let mut rng = source(5).rng;
+        sample(Family::Mixed, &mut rng);
+        assert_eq!(batch.drawn_scenario(0), Some(&sample(Family::Mixed, &mut rng)), "the source's next draw");
     }
 }

@@ -366,7 +366,12 @@ impl Env {
 
     /// `reset` in the scenario `Scenario::new(corridor_half_width, obstacles)`, built in this
     /// env's storage (no allocation once it has held as many obstacles). On error nothing changes.
-    pub fn reset_in(&mut self, corridor_half_width: Option<f64>, obstacles: &[Obstacle], phase: f64) -> SimResult<()> {
+    pub fn reset_into(
+        &mut self,
+        corridor_half_width: Option<f64>,
+        obstacles: &[Obstacle],
+        phase: f64,
+    ) -> SimResult<()> {
         Scenario::check(corridor_half_width, obstacles)?;
         self.restart_robot(phase)?;
         self.scenario.assign_checked(corridor_half_width, obstacles);

@@ -125,7 +125,7 @@ impl Scenario {
         Ok(Self { corridor_half_width, obstacles })
     }
 
-    /// Whether `new` accepts these arguments.
+    /// The error `new` would give for these arguments, if any.
     pub fn check(corridor_half_width: Option<f64>, obstacles: &[Obstacle]) -> SimResult<()> {
         if let Some(w) = corridor_half_width {
             check_range("corridor_width", 2.0 * w, 0.2, 1e3)?;

@@ -171,6 +171,7 @@ impl DrawnScenario {
         scenario.expect("drawn scenarios lie within the valid ranges")
     }
 
+    /// W/2, as `Scenario` has it.
     pub fn corridor_half_width(&self) -> Option<f64> {
         self.corridor_width.map(|w| 0.5 * w)
     }
@@ -222,6 +223,7 @@ pub fn sample_into(family: Family, draws: &mut impl RawDraws, out: &mut DrawnSce
     }
 }
 
+/// One obstacle centred at height y; with `inside` = W/2 it lies wholly within the corridor.
 fn obstacle(draws: &mut impl RawDraws, y: f64, inside: Option<f64>) -> Obstacle {
     let is_rect = draws.next_double() < RECT_PROBABILITY;
     let (shape, half) = if is_rect {

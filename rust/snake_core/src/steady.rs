@@ -60,7 +60,7 @@ impl SteadyGait {
     }
 
     /// Link angles (n) of the steady body with the head at phase `psi` (theta_d = w sin(psi)),
-    /// with `scratch` made for this robot's n (no allocation).
+    /// with `scratch` made for this robot's n (no allocation; a smaller one panics).
     pub fn body_angles(&self, psi: f64, theta: &mut [f64], scratch: &mut FollowScratch) {
         let n = self.robot.n;
         let serp = Serpenoid::new(self.gait, 0.0);
@@ -78,6 +78,7 @@ impl SteadyGait {
 pub struct FollowScratch(Vec<f64>);
 
 impl FollowScratch {
+    /// Buffers for a robot of `n` links.
     pub fn new(n: usize) -> Self {
         Self(vec![0.0; 5 * n])
     }

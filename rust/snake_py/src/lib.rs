@@ -390,10 +390,36 @@ fn sample_scenario(family: &str, bit_generator: &Bound<'_, PyAny>) -> PyResult<D
         .ok_or_else(|| invalid("bit_generator", bit_generator, "a bit generator with its C functions set"))?;
     // Another thread may be drawing from it with the GIL released (numpy's bulk draws do), under
     // the lock; `acquire` waits for it with the GIL released.
-    lock.call_method0(intern!(py, "acquire"))?;
+    let held = HeldLock::acquire(lock)?;
     let drawn = scenarios::sample(family, &mut draws);
-    lock.call_method0(intern!(py, "release"))?;
+    held.release()?;
     Ok(drawn_tuple(&drawn))
+}
+
+/// A Python lock held until `release`, or until dropped (if a panic unwinds past it).
+struct HeldLock<'py>(Option<Bound<'py, PyAny>>);
+
+impl<'py> HeldLock<'py> {
+    fn acquire(lock: Bound<'py, PyAny>) -> PyResult<Self> {
+        lock.call_method0(intern!(lock.py(), "acquire"))?;
+        Ok(Self(Some(lock)))
+    }
+
+    fn release(mut self) -> PyResult<()> {
+        let lock = self.0.take().expect("held until released");
+        lock.call_method0(intern!(lock.py(), "release")).map(drop)
+    }
+}
+
+impl Drop for HeldLock<'_> {
+    fn drop(&mut self) {
+        if let Some(lock) = self.0.take() {
+            // Unwinding already: a failure to release can only be reported as unraisable.
+            if let Err(e) = lock.call_method0(intern!(lock.py(), "release")) {
+                e.write_unraisable(lock.py(), Some(&lock));
+            }
+        }
+    }
 }
 
 /// The ranges the scenario families draw from: {name: (low, high)}, with `rect_probability`
