@@ -22,7 +22,8 @@
 use std::hint::black_box;
 use std::time::{Duration, Instant};
 
-use criterion::{BenchmarkId, Criterion, SamplingMode, Throughput};
+use criterion::measurement::WallTime;
+use criterion::{BenchmarkGroup, BenchmarkId, Criterion, SamplingMode, Throughput};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use snake_core::batch::{Autoreset, BatchEnv, Command, Outcome, ScenarioSource};
@@ -192,25 +193,34 @@ fn env_step(c: &mut Criterion) {
     group.finish();
 }
 
-/// (d) `BatchEnv::step` of N no-switch env steps on 1 and 2 threads, the two thread counts of
-/// each N one after the other (this machine's speed drifts within minutes). Finished episodes
-/// are reset outside the timing.
-fn batch_step(c: &mut Criterion) {
-    let mut group = c.benchmark_group("batch_step");
+/// A group of batch steps: few, long samples (each a whole batch step).
+fn batch_group<'a>(c: &'a mut Criterion, name: &str) -> BenchmarkGroup<'a, WallTime> {
+    let mut group = c.benchmark_group(name);
     group
         .sample_size(10)
         .sampling_mode(SamplingMode::Flat)
         .warm_up_time(Duration::from_millis(300))
         .measurement_time(Duration::from_secs(2));
-    let cfg = env_config();
+    group
+}
+
+/// `count` envs on the long course, at phases 0.1 apart, stepped on `threads` threads.
+fn batch(count: usize, threads: usize) -> BatchEnv {
+    let envs = (0..count).map(|i| Env::new(env_config(), env_scenario(), 0.1 * i as f64).expect("env")).collect();
+    BatchEnv::new(envs, threads).expect("batch")
+}
+
+/// (d) `BatchEnv::step` of N no-switch env steps on 1 and 2 threads, the two thread counts of
+/// each N one after the other (this machine's speed drifts within minutes). Finished episodes
+/// are reset outside the timing.
+fn batch_step(c: &mut Criterion) {
+    let mut group = batch_group(c, "batch_step");
     for count in [1usize, 8, 16, 64, 256] {
         for threads in [1usize, 2] {
             group.throughput(Throughput::Elements(count as u64));
             let id = BenchmarkId::new(format!("threads{threads}"), count);
             group.bench_function(id, |b| {
-                let envs: Vec<Env> =
-                    (0..count).map(|i| Env::new(cfg, env_scenario(), 0.1 * i as f64).expect("env")).collect();
-                let mut batch = BatchEnv::new(envs, threads).expect("batch");
+                let mut batch = batch(count, threads);
                 let commands = vec![Command::Step(NO_SWITCH); count];
                 let mut obs = vec![0.0f32; count * OBS_DIM];
                 let mut infos = vec![StepInfo::default(); count];
@@ -241,21 +251,13 @@ fn batch_step(c: &mut Criterion) {
 /// end every ~30 steps and restart inside the step, so env steps differ in cost and the threads
 /// finish at different times.
 fn batch_step_autoreset(c: &mut Criterion) {
-    let mut group = c.benchmark_group("batch_step_autoreset");
-    group
-        .sample_size(10)
-        .sampling_mode(SamplingMode::Flat)
-        .warm_up_time(Duration::from_millis(300))
-        .measurement_time(Duration::from_secs(2));
-    let cfg = env_config();
+    let mut group = batch_group(c, "batch_step_autoreset");
     for count in [16usize, 64] {
         for threads in [1usize, 2] {
             group.throughput(Throughput::Elements(count as u64));
             let id = BenchmarkId::new(format!("threads{threads}"), count);
             group.bench_function(id, |b| {
-                let envs: Vec<Env> =
-                    (0..count).map(|i| Env::new(cfg, env_scenario(), 0.1 * i as f64).expect("env")).collect();
-                let mut batch = BatchEnv::new(envs, threads).expect("batch");
+                let mut batch = batch(count, threads);
                 for i in 0..count {
                     let rng = Pcg64::from_numpy_state(i as u128 + 1, 2 * i as u128 + 1, false, 0);
                     batch.set_source(i, ScenarioSource { family: Family::Mixed, rng });
