@@ -25,6 +25,15 @@ import snake_avoid  # noqa: E402,F401  (registers SnakeAvoid-v0)
 from helpers import COLLIDE_SCENARIO, ENDLESS_SCENARIO, PASS_SCENARIO
 
 
+@pytest.fixture(autouse=True, scope="session")
+def sb3_log_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """SB3 models built in the tests outside train.ppo make their (empty) log folders here, not
+    in the system's temporary folder."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3_logs")))
+        yield
+
+
 @pytest.fixture
 def make_env() -> Iterator[Callable[..., gym.Env]]:
     """Factory for gym.make("SnakeAvoid-v0", **kwargs); every env made is closed afterwards."""

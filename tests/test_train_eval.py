@@ -53,6 +53,22 @@ def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     assert list(np.load(trained_run / "evaluations.npz")["timesteps"][:2]) == [0, 128]  # the clone, then PPO
 
 
+def test_training_without_tensorboard_leaves_no_log_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import tempfile
+
+    from train import ppo
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    args = ppo.parse_args(["--n-envs", "2"])
+    params = {**ppo.load_hyperparams(args), "n_steps": 32, "batch_size": 64, "n_epochs": 1, "training_families": None}
+    model = ppo.build_model(args, params)
+    model.learn(total_timesteps=64)
+    assert model.num_timesteps == 64
+    # (torch may make a cache folder of its own there)
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")] == []
+
+
 def test_training_help_documents_every_argument() -> None:
     out = run("-m", "train.ppo", "--help").stdout
     for flag in ("--total-timesteps", "--vec-env", "--torch-threads", "--eval-freq", "--overrides"):

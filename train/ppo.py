@@ -171,6 +171,7 @@ def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None 
                 wrap: Callable[[Any], Any] = lambda venv: venv) -> Any:
     """PPO on VecNormalize(wrap(the training VecEnv)), as the hyperparameters say."""
     from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.vec_env import VecNormalize
 
     p = dict(params)
@@ -185,8 +186,13 @@ def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None 
         p[key] = schedule(p[key])
     venv = VecNormalize(wrap(make_vec_env(args, n_envs, args.seed, env_kwargs, families)), norm_obs=norm_obs,
                         norm_reward=norm_reward)
-    return PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
-               tensorboard_log=tensorboard_log, verbose=0, **p)
+    model = PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
+                tensorboard_log=tensorboard_log, verbose=0, **p)
+    if tensorboard_log is None:
+        # A logger with no outputs: SB3's default one would make an empty folder
+        # <tempdir>/SB3-<time> at every learn().
+        model.set_logger(Logger(None, []))
+    return model
 
 
 def train(args: Args) -> Path:
