@@ -126,6 +126,21 @@ def test_evaluation_cli_writes_report_plots_videos_and_is_deterministic(trained_
         assert summary["contact_rate"] + summary["success_rate"] <= 1.0 + 1e-12
 
 
+def test_benchmark_smoke_run_reports_every_part(tmp_path: Path) -> None:
+    out = tmp_path / "benchmark.json"
+    stdout = run("-m", "train.benchmark", "--quick", "--steps", "20", "--repeats", "1", "--vec-envs", "1", "4",
+                 "--ppo-steps", "64", "--out", str(out)).stdout
+    results = json.loads(out.read_text())["results"]
+    rows = [(r["part"], r["config"]) for r in results if r["config"] != "Swimmer-v5"]  # Swimmer: only with mujoco
+    assert rows == [("single env", "SnakeAvoid-v0"), ("vector env", "N=1 T=1"), ("vector env", "N=1 T=2"),
+                    ("vector env", "N=4 T=1"), ("vector env", "N=4 T=2"), ("PPO", "native"), ("PPO", "dummy")]
+    assert all(np.isfinite(r["steps_per_s"]) and r["steps_per_s"] > 0 for r in results)
+    assert all(0 < r["env_share"] < 1 for r in results if r["part"] == "PPO")
+    dt = gym.make("SnakeAvoid-v0").unwrapped.dt
+    assert results[0]["detail"]["dt"] == dt and results[0]["sim_per_wall"] == pytest.approx(results[0]["steps_per_s"] * dt)
+    assert "| vector env | N=4 T=2 |" in stdout and "paired" in stdout and "dummy's training steps/s" in stdout
+
+
 def test_wilson_interval_matches_known_values() -> None:
     lo, hi = wilson(8, 10)
     assert abs(lo - 0.4902) < 1e-3 and abs(hi - 0.9433) < 1e-3

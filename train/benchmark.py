@@ -11,8 +11,8 @@ env, and PPO training with three kinds of VecEnv. Prints one markdown table, wri
 2. gymnasium.make_vec("SnakeAvoid-v0", num_envs=N, num_threads=T) for T = 1, 2: env steps/s
    (N x vector steps / time), per-env cost, 2-thread speedup and, at the largest N, the per-env
    cost relative to the single env's step (the speedup also as the median of the per-repeat
-   ratios, each repeat's two runs being back to back; the repeats go round every (N, T) in turn,
-   so each N's spread over the whole section). Each repeat runs about --steps env steps. With
+   ratios, each repeat's two runs being back to back, and their range; the repeats go round
+   every (N, T) in turn, so each N's spread over the whole section). Each repeat runs about --steps env steps. With
    NEXT_STEP autoreset the step after an episode's end only resets (no simulation) yet counts
    as a step: ~3-4% of the steps under random actions, which flatters these rows a little.
 3. stable-baselines3 PPO (train/hyperparams.yml's SnakeAvoid-v0 block, VecNormalize as in
@@ -159,8 +159,11 @@ def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_u
             rate = statistics.median(rates[n, t])
             # Also the median of the ratios within each round, whose two runs follow each other
             # and so share the machine's speed of the moment.
-            paired = statistics.median(r / b for r, b in zip(rates[n, t], rates[n, THREADS[0]]))
-            notes = [f"{t} / {THREADS[0]} threads: {rate / base:.2f}x (paired {paired:.2f}x)"] if t != THREADS[0] else []
+            # Their spread shows how much the machine's speed moved during the section.
+            ratios = [r / b for r, b in zip(rates[n, t], rates[n, THREADS[0]])]
+            paired = statistics.median(ratios)
+            notes = ([f"{t} / {THREADS[0]} threads: {rate / base:.2f}x (paired {paired:.2f}x, "
+                      f"rounds {min(ratios):.2f}-{max(ratios):.2f}x)"] if t != THREADS[0] else [])
             if n == max(sizes):
                 notes.append(f"per-env cost = {1e6 / rate / single_us:.2f}x single env step")
             rows.append(Row("vector env", f"N={n} T={t}", rate, 1e6 / rate, compare="; ".join(notes),
