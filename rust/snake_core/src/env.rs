@@ -318,6 +318,23 @@ pub struct Env {
     last_clearance: Clearance,
     stats: EpisodeStats,
     done: bool,
+    /// The observation's obstacles, updated at the end of every step and reset.
+    upcoming: Upcoming,
+}
+
+/// The obstacles of the observation's slots, and where the trace passes them. The trace's
+/// positions (nine Newton solves, most of an observation's cost) are kept while the trace and
+/// the slot's obstacle stay the same.
+#[derive(Debug, Clone, Copy, Default)]
+struct Upcoming {
+    /// Indices into the scenario's obstacles of the first `count` slots.
+    obstacles: [usize; OBSTACLE_SLOTS],
+    count: usize,
+    /// Per slot, the trace's x minus the obstacle's at the obstacle's near edge, centre and far
+    /// edge in y.
+    trace_dx: [[f64; 3]; OBSTACLE_SLOTS],
+    /// Revision of the trace that `trace_dx` is of (None: none yet in this episode).
+    revision: Option<u64>,
 }
 
 impl Env {
@@ -349,6 +366,7 @@ impl Env {
             last_clearance: Clearance { min: CLEARANCE_HORIZON, obstacle_contact: false, wall_contact: false },
             stats: EpisodeStats::default(),
             done: false,
+            upcoming: Upcoming::default(),
         };
         env.begin_episode();
         Ok(env)
@@ -393,6 +411,41 @@ impl Env {
         self.sim.body_points_into(&mut self.points);
         self.last_clearance = self.measure(CLEARANCE_HORIZON);
         self.stats = EpisodeStats { min_clearance: self.last_clearance.min, ..EpisodeStats::default() };
+        // The scenario may be new: its obstacles' indices say nothing of the last episode's.
+        self.upcoming = Upcoming::default();
+        self.update_upcoming();
+    }
+
+    /// Bring `upcoming` up to date with the body at `self.points` and the trace: the first
+    /// OBSTACLE_SLOTS obstacles (in the scenario's order, by y) whose far side the tail has not
+    /// passed.
+    fn update_upcoming(&mut self) {
+        let r = self.cfg.robot.half_width;
+        let tail_y = self.tail_y();
+        let trace = self.sim.trace();
+        let old = self.upcoming;
+        let same_trace = old.revision == Some(trace.revision());
+        // The slot of the old ones that held obstacle i, if its positions still hold.
+        let kept = |i: usize| old.obstacles[..old.count].iter().position(|&j| j == i).filter(|_| same_trace);
+        let mut new = Upcoming { revision: Some(trace.revision()), ..Upcoming::default() };
+        let upcoming = self
+            .scenario
+            .obstacles
+            .iter()
+            .enumerate()
+            .filter(|(_, ob)| ob.center[1] + ob.half_extents()[1] + r >= tail_y);
+        for (slot, (i, ob)) in upcoming.take(OBSTACLE_SLOTS).enumerate() {
+            new.obstacles[slot] = i;
+            new.trace_dx[slot] = match kept(i) {
+                Some(k) => old.trace_dx[k],
+                None => {
+                    let hd = ob.half_extents()[1];
+                    [ob.center[1] - hd, ob.center[1], ob.center[1] + hd].map(|y| trace.x_at_y(y) - ob.center[0])
+                }
+            };
+            new.count = slot + 1;
+        }
+        self.upcoming = new;
     }
 
     pub fn config(&self) -> &EnvConfig {
@@ -546,6 +599,7 @@ impl Env {
         }
         // The observation's clearance, in full, of the body where the step ended.
         self.last_clearance = self.measure(CLEARANCE_HORIZON);
+        self.update_upcoming();
         info.contact = info.obstacle_contact || info.wall_contact;
         let progress = self.sim.head()[1] - y0;
         let work = self.sim.work()[1] - work0;
@@ -600,22 +654,12 @@ impl Env {
         o[9] = right;
         o[10] = sim.pending_switch().is_some() as u8 as f64;
         let tail_y = self.tail_y();
-        let upcoming = self
-            .scenario
-            .obstacles
-            .iter()
-            .filter(|ob| ob.center[1] + ob.half_extents()[1] + r >= tail_y)
-            .take(OBSTACLE_SLOTS);
-        let j0 = sim.trace().last().bessel_j0();
-        let trace_x = |y: f64| {
-            let guess = eta + (y - head[1]) / j0;
-            sim.trace().position(sim.trace().eta_at_y(y, guess))[0]
-        };
-        for (slot, ob) in upcoming.enumerate() {
+        let upcoming = &self.upcoming;
+        for (slot, (&i, trace_dx)) in upcoming.obstacles.iter().zip(&upcoming.trace_dx).take(upcoming.count).enumerate()
+        {
+            let ob = &self.scenario.obstacles[i];
             let base = BASE_LEN + slot * SLOT_LEN;
             let [hw, hd] = ob.half_extents();
-            let edges = [ob.center[1] - hd, ob.center[1], ob.center[1] + hd];
-            let trace_dx = edges.map(|y| trace_x(y) - ob.center[0]);
             o[base] = 1.0;
             o[base + 1] = ob.center[0] - head[0];
             o[base + 2] = ob.center[1] - head[1];
@@ -623,7 +667,7 @@ impl Env {
             o[base + 4] = hw;
             o[base + 5] = hd;
             o[base + 6] = matches!(ob.shape, Shape::Circle { .. }) as u8 as f64;
-            o[base + 7..base + 10].copy_from_slice(&trace_dx);
+            o[base + 7..base + 10].copy_from_slice(trace_dx);
         }
         for (i, (value, out)) in o.iter().zip(out.iter_mut()).enumerate() {
             let (_, lo, hi, _) = *field(i);
@@ -691,6 +735,69 @@ mod tests {
         new.reset(Some(scenario(0.9)), 4.1).unwrap();
         sibling.reset(Some(scenario(0.9)), 4.1).unwrap();
         assert_eq!(bits(&new), bits(&sibling), "state after a reset");
+    }
+
+    /// The observation's obstacles and trace positions, kept across steps, are those found afresh
+    /// at every step, bit for bit, through switches (which move the trace ahead of the head, so
+    /// kept positions must change) and restarts in a new scenario.
+    #[test]
+    fn kept_trace_positions_are_the_fresh_ones() {
+        let slalom = |x: f64| {
+            let obstacles = (0..8)
+                .map(|i| Obstacle {
+                    center: [if i % 2 == 0 { x } else { -x }, 4.0 + 3.5 * i as f64],
+                    shape: Shape::Circle { radius: 0.3 },
+                })
+                .collect();
+            Scenario::new(Some(4.0), obstacles).unwrap()
+        };
+        // The first OBSTACLE_SLOTS obstacles whose far side the tail has not passed, and where the
+        // trace passes their near edge, centre and far edge.
+        let fresh = |env: &Env| -> Vec<(usize, [u64; 3])> {
+            let (r, tail_y) = (env.cfg.robot.half_width, env.tail_y());
+            let trace = env.sim.trace();
+            let ahead = env
+                .scenario
+                .obstacles
+                .iter()
+                .enumerate()
+                .filter(|(_, o)| o.center[1] + o.half_extents()[1] + r >= tail_y);
+            ahead
+                .take(OBSTACLE_SLOTS)
+                .map(|(i, o)| {
+                    let hd = o.half_extents()[1];
+                    (
+                        i,
+                        [o.center[1] - hd, o.center[1], o.center[1] + hd]
+                            .map(|y| (trace.x_at_y(y) - o.center[0]).to_bits()),
+                    )
+                })
+                .collect()
+        };
+        let kept = |env: &Env| -> Vec<(usize, [u64; 3])> {
+            let u = &env.upcoming;
+            (0..u.count).map(|s| (u.obstacles[s], u.trace_dx[s].map(f64::to_bits))).collect()
+        };
+        let mut env = Env::new(EnvConfig::default(), slalom(0.8), 0.3).unwrap();
+        assert_eq!(kept(&env), fresh(&env));
+        let (mut moved_by_a_switch, mut restarts) = (0, 0);
+        for k in 0..150 {
+            let (before, segments) = (kept(&env), env.sim.trace().segments().len());
+            let action = if k % 5 == 1 { [0.5 - 0.3 * (k % 3) as f64, -0.4, 0.2] } else { [0.0, 0.0, -1.0] };
+            env.step(action).unwrap();
+            let now = kept(&env);
+            assert_eq!(now, fresh(&env), "step {k}");
+            if env.sim.trace().segments().len() != segments {
+                moved_by_a_switch +=
+                    now.iter().filter(|(i, dx)| before.iter().any(|(j, old)| i == j && dx != old)).count();
+            }
+            if env.is_done() {
+                env.reset(Some(slalom(0.6 + 0.1 * (restarts % 3) as f64)), 0.2 * k as f64).unwrap();
+                restarts += 1;
+                assert_eq!(kept(&env), fresh(&env), "reset after step {k}");
+            }
+        }
+        assert!(moved_by_a_switch > 0 && restarts > 0, "{moved_by_a_switch} {restarts}");
     }
 
     /// The AVX2 build of the step gives the portable build's results bit for bit, through

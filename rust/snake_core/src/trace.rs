@@ -234,15 +234,31 @@ fn for_multiples(u: f64, mut f: impl FnMut(usize, f64, f64)) {
 
 /// The whole designed trace: segments in increasing `eta_start`. The first segment extends
 /// backward without limit (the body lies on it at the start).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Clone)]
 pub struct Trace {
     segments: Vec<Segment>,
+    /// Counts the changes of this trace (its copies count on from it), so that what is computed
+    /// from the trace can be kept until it changes. Not part of the trace's value (`PartialEq`,
+    /// `Debug`).
+    revision: u64,
+}
+
+impl PartialEq for Trace {
+    fn eq(&self, other: &Self) -> bool {
+        self.segments == other.segments
+    }
+}
+
+impl std::fmt::Debug for Trace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trace").field("segments", &self.segments).finish_non_exhaustive()
+    }
 }
 
 impl Trace {
     /// A trace of one gait whose point at eta = 0 is `origin` and whose phase there is `psi`.
     pub fn new(gait: Gait, psi: f64, origin: [f64; 2]) -> Self {
-        let mut trace = Self { segments: Vec::new() };
+        let mut trace = Self { segments: Vec::new(), revision: 0 };
         trace.restart(gait, psi, origin);
         trace
     }
@@ -251,6 +267,12 @@ impl Trace {
     pub fn restart(&mut self, gait: Gait, psi: f64, origin: [f64; 2]) {
         self.segments.clear();
         self.segments.push(Segment::new(0.0, Serpenoid::new(gait, psi), origin));
+        self.revision += 1;
+    }
+
+    /// Changes so far: equal revisions of one trace (or of its copies) mean an equal trace.
+    pub fn revision(&self) -> u64 {
+        self.revision
     }
 
     pub fn segments(&self) -> &[Segment] {
@@ -297,6 +319,7 @@ impl Trace {
             self.segments.pop();
         }
         self.segments.push(segment);
+        self.revision += 1;
         Ok(self.last())
     }
 
@@ -315,11 +338,13 @@ impl Trace {
             s.start_xy[0] += dx;
             s.axis_x += dx;
         }
+        self.revision += 1;
     }
 
     /// Drop the segments after the first `len` (undo of a failed switch).
     pub(crate) fn truncate(&mut self, len: usize) {
         self.segments.truncate(len.max(1));
+        self.revision += 1;
     }
 
     /// Points of the world-frame curve from `eta_from` to `eta_to`, every `ds` metres at most,
@@ -328,6 +353,15 @@ impl Trace {
         let count = ((eta_to - eta_from) / ds).ceil().max(1.0) as usize;
         let h = (eta_to - eta_from) / count as f64;
         (0..=count).map(|i| self.position(eta_from + i as f64 * h)).collect()
+    }
+
+    /// x of the trace where it reaches height `y`. A function of the trace and `y` alone (Newton
+    /// starts from the segment in which the trace reaches y, at its mean progress J_0 per metre),
+    /// so it holds until the trace changes ([`Trace::revision`]).
+    pub fn x_at_y(&self, y: f64) -> f64 {
+        let segment = &self.segments[self.segments.partition_point(|s| s.start_xy[1] <= y).saturating_sub(1)];
+        let guess = segment.eta_start + (y - segment.start_xy[1]) / segment.bessel_j0();
+        self.position(self.eta_at_y(y, guess))[0]
     }
 
     /// eta at which the trace reaches height `y` (the curve is monotonic in y for w < pi/2):
@@ -457,6 +491,40 @@ mod tests {
             let p_old = trace.segments()[i].position(*eta_sw);
             assert!((p_new[0] - p_old[0]).abs() < 1e-13 && (p_new[1] - p_old[1]).abs() < 1e-13);
         }
+    }
+
+    /// `x_at_y` is where the trace reaches y, behind, across and beyond switches, at amplitudes
+    /// up to 1.3 rad (the env's actions reach 1.1; near W_MAX = 1.5, where the trace turns almost
+    /// across the course, Newton's eight steps stop ~1e-6 m short); every change of the trace
+    /// moves its revision, and nothing else does.
+    #[test]
+    fn x_at_y_is_on_the_trace_and_each_change_is_a_revision() {
+        let mut trace = Trace::new(Gait::default(), 0.4, [0.2, 0.0]);
+        let mut revision = trace.revision();
+        let mut changed = |trace: &Trace, changed: bool| {
+            assert_eq!(trace.revision() != revision, changed);
+            revision = trace.revision();
+        };
+        for (i, eta_sw) in [1.3, 4.0, 4.0, 9.5].into_iter().enumerate() {
+            let gait = Gait::new([1.2, 0.5, 1.3, 0.8][i], 1.0 + 0.7 * i as f64).unwrap();
+            trace.switch(eta_sw, gait, SwitchRule::Naive).unwrap();
+            changed(&trace, true);
+        }
+        trace.shift_x(0.3);
+        changed(&trace, true);
+        for k in 0..400 {
+            let eta = -3.0 + 0.05 * k as f64;
+            let point = trace.position(eta);
+            let x = trace.x_at_y(point[1]);
+            assert!((x - point[0]).abs() < 1e-9, "eta {eta}: x {x} against {point:?}");
+        }
+        let _ = (trace.segment_at(2.0), trace.axis_if_switched(12.0, &SeriesGait::new(Gait::default())));
+        changed(&trace, false);
+        trace.truncate(2);
+        changed(&trace, true);
+        trace.restart(Gait::default(), 0.0, [0.0, 0.0]);
+        changed(&trace, true);
+        assert_eq!(trace, Trace::new(Gait::default(), 0.0, [0.0, 0.0]), "the revision is not part of the value");
     }
 
     #[test]
