@@ -138,7 +138,7 @@ def test_benchmark_smoke_run_reports_every_part(tmp_path: Path) -> None:
     assert all(0 < r["env_share"] < 1 for r in results if r["part"] == "PPO")
     dt = gym.make("SnakeAvoid-v0").unwrapped.dt
     assert results[0]["detail"]["dt"] == dt and results[0]["sim_per_wall"] == pytest.approx(results[0]["steps_per_s"] * dt)
-    assert "| vector env | N=4 T=2 |" in stdout and "paired" in stdout and "dummy's training steps/s" in stdout
+    assert "| vector env | N=4 T=2 |" in stdout and "paired" in stdout and "median steps" in stdout and "dummy's training steps/s" in stdout
 
 
 def test_wilson_interval_matches_known_values() -> None:

@@ -11,8 +11,10 @@ env, and PPO training with three kinds of VecEnv. Prints one markdown table, wri
 2. gymnasium.make_vec("SnakeAvoid-v0", num_envs=N, num_threads=T) for T = 1, 2: env steps/s
    (N x vector steps / time), per-env cost, 2-thread speedup and, at the largest N, the per-env
    cost relative to the single env's step (the speedup also as the median of the per-repeat
-   ratios, each repeat's two runs being back to back, and their range; the repeats go round
-   every (N, T) in turn, so each N's spread over the whole section). Each repeat runs about --steps env steps. With
+   ratios, each repeat's two runs being back to back, and their range; and as the ratio of the
+   median step times with 1 and 2 threads, their steps alternating one by one, which a step
+   stalled by the VM's host does not move; the repeats go round every (N, T) in turn, so each
+   N's spread over the whole section). Each repeat runs about --steps env steps. With
    NEXT_STEP autoreset the step after an episode's end only resets (no simulation) yet counts
    as a step: ~3-4% of the steps under random actions, which flatters these rows a little.
 3. stable-baselines3 PPO (train/hyperparams.yml's SnakeAvoid-v0 block, VecNormalize as in
@@ -112,6 +114,20 @@ def vector_run(venv: gym.vector.VectorEnv, vector_steps: int) -> Callable[[], fl
     return run
 
 
+def stepwise_speedup(slow: gym.vector.VectorEnv, fast: gym.vector.VectorEnv, vector_steps: int) -> float:
+    """The median step time of `slow` over that of `fast`, their steps alternating one by one, so
+    that each pair of steps sees the machine at the same moment and a stalled step (a core taken
+    away for a while) moves neither median."""
+    actions = [(slow.action_space.sample(), fast.action_space.sample()) for _ in range(vector_steps)]
+    times: tuple[list[float], list[float]] = ([], [])
+    for pair in actions:
+        for venv, action, ts in zip((slow, fast), pair, times):
+            start = time.perf_counter()
+            venv.step(action)
+            ts.append(time.perf_counter() - start)
+    return statistics.median(times[0]) / statistics.median(times[1])
+
+
 def bench_single(steps: int, repeats: int, seed: int) -> list[Row]:
     envs = {SNAKE: gym.make(SNAKE)}
     if importlib.util.find_spec("mujoco") is None:
@@ -153,22 +169,26 @@ def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_u
     # Round by round over every configuration, so that each N's repeats spread over the whole
     # section and a spell of a slow core (seconds on this VM) touches few of them.
     rates = interleave({(n, t): vector_run(venv, vector_steps[n]) for (n, t), venv in venvs.items()}, repeats)
+    slow = THREADS[0]
     for n in sizes:
-        base = statistics.median(rates[n, THREADS[0]])
+        base = statistics.median(rates[n, slow])
         for t in THREADS:
             rate = statistics.median(rates[n, t])
-            # Also the median of the ratios within each round, whose two runs follow each other
-            # and so share the machine's speed of the moment.
-            # Their spread shows how much the machine's speed moved during the section.
-            ratios = [r / b for r, b in zip(rates[n, t], rates[n, THREADS[0]])]
-            paired = statistics.median(ratios)
-            notes = ([f"{t} / {THREADS[0]} threads: {rate / base:.2f}x (paired {paired:.2f}x, "
-                      f"rounds {min(ratios):.2f}-{max(ratios):.2f}x)"] if t != THREADS[0] else [])
+            detail = {"num_envs": n, "num_threads": t, "vector_steps": vector_steps[n], "repeats": rates[n, t]}
+            notes = []
+            if t != slow:
+                # Also the median of the ratios within each round, whose two runs follow each
+                # other and so share the machine's speed of the moment (their range shows how
+                # much it moved), and the ratio of median step times, steps alternating.
+                ratios = [r / b for r, b in zip(rates[n, t], rates[n, slow])]
+                detail["paired_speedup"] = paired = statistics.median(ratios)
+                detail["stepwise_speedup"] = stepwise = stepwise_speedup(venvs[n, slow], venvs[n, t],
+                                                                         repeats * vector_steps[n])
+                notes.append(f"{t} / {slow} threads: {rate / base:.2f}x (paired {paired:.2f}x, rounds "
+                             f"{min(ratios):.2f}-{max(ratios):.2f}x; median steps {stepwise:.2f}x)")
             if n == max(sizes):
                 notes.append(f"per-env cost = {1e6 / rate / single_us:.2f}x single env step")
-            rows.append(Row("vector env", f"N={n} T={t}", rate, 1e6 / rate, compare="; ".join(notes),
-                            detail={"num_envs": n, "num_threads": t, "vector_steps": vector_steps[n],
-                                    "repeats": rates[n, t], "paired_speedup": paired}))
+            rows.append(Row("vector env", f"N={n} T={t}", rate, 1e6 / rate, compare="; ".join(notes), detail=detail))
     for venv in venvs.values():
         venv.close()
     return rows
