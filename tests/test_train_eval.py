@@ -1,4 +1,5 @@
-"""Smoke tests of the real training script, the evaluation CLI and the baselines (subprocesses)."""
+"""Smoke tests of the real training script, the evaluation CLI, the benchmark and the baselines
+(the scripts in subprocesses)."""
 
 from __future__ import annotations
 
@@ -136,7 +137,9 @@ def test_benchmark_smoke_run_reports_every_part(tmp_path: Path) -> None:
                     ("vector env", "N=4 T=1"), ("vector env", "N=4 T=2"), ("PPO", "native"), ("PPO", "dummy")]
     assert all(np.isfinite(r["steps_per_s"]) and r["steps_per_s"] > 0 for r in results)
     assert all(0 < r["env_share"] < 1 for r in results if r["part"] == "PPO")
-    dt = gym.make("SnakeAvoid-v0").unwrapped.dt
+    env = gym.make("SnakeAvoid-v0")
+    dt = env.unwrapped.dt
+    env.close()
     assert results[0]["detail"]["dt"] == dt and results[0]["sim_per_wall"] == pytest.approx(results[0]["steps_per_s"] * dt)
     assert "| vector env | N=4 T=2 |" in stdout and "paired" in stdout and "median steps" in stdout and "dummy's training steps/s" in stdout
 

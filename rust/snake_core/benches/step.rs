@@ -166,7 +166,8 @@ fn env_scenario() -> Scenario {
 }
 
 /// (c) One `Env::step` (10 RK4 steps by default, the clearance checked halfway through and at the
-/// end of each) that never switches.
+/// end of each) that never switches, so the trace's positions at the observation's obstacles are
+/// found again only when an obstacle enters the slots (after a switch, for all three: see (e)).
 /// A finished episode is reset outside the timing.
 fn env_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");
@@ -282,7 +283,8 @@ fn batch_step_autoreset(c: &mut Criterion) {
     group.finish();
 }
 
-/// (f) `Env::observe` with three obstacles ahead, every slot filled (as in a slalom).
+/// (f) `Env::observe` with three obstacles ahead, every slot filled (as in a slalom); the trace's
+/// positions at them are those the last step or reset found.
 fn observe(c: &mut Criterion) {
     let mut group = c.benchmark_group("observe");
     group.sample_size(20).warm_up_time(Duration::from_millis(300)).measurement_time(Duration::from_secs(2));

@@ -428,12 +428,7 @@ impl Env {
         // The slot of the old ones that held obstacle i, if its positions still hold.
         let kept = |i: usize| old.obstacles[..old.count].iter().position(|&j| j == i).filter(|_| same_trace);
         let mut new = Upcoming { revision: Some(trace.revision()), ..Upcoming::default() };
-        let upcoming = self
-            .scenario
-            .obstacles
-            .iter()
-            .enumerate()
-            .filter(|(_, ob)| ob.center[1] + ob.half_extents()[1] + r >= tail_y);
+        let upcoming = self.scenario.obstacles.iter().enumerate().filter(|(_, ob)| ob.far_y() + r >= tail_y);
         for (slot, (i, ob)) in upcoming.take(OBSTACLE_SLOTS).enumerate() {
             new.obstacles[slot] = i;
             new.trace_dx[slot] = match kept(i) {
@@ -479,7 +474,7 @@ impl Env {
 
     /// The y the tail must pass for success: the far edge of the last obstacle.
     pub fn finish_line(&self) -> f64 {
-        self.scenario.obstacles.iter().map(|o| o.center[1] + o.half_extents()[1]).fold(f64::NEG_INFINITY, f64::max)
+        self.scenario.obstacles.iter().map(Obstacle::far_y).fold(f64::NEG_INFINITY, f64::max)
             + self.cfg.robot.half_width
     }
 
@@ -739,7 +734,8 @@ mod tests {
 
     /// The observation's obstacles and trace positions, kept across steps, are those found afresh
     /// at every step, bit for bit, through switches (which move the trace ahead of the head, so
-    /// kept positions must change) and restarts in a new scenario.
+    /// kept positions must change) and restarts in a new scenario; and the observation shows
+    /// them, within f32 rounding of the trace's x found from the head's position instead.
     #[test]
     fn kept_trace_positions_are_the_fresh_ones() {
         let slalom = |x: f64| {
@@ -751,35 +747,48 @@ mod tests {
                 .collect();
             Scenario::new(Some(4.0), obstacles).unwrap()
         };
+        let edges = |o: &Obstacle| [o.center[1] - o.half_extents()[1], o.center[1], o.far_y()];
         // The first OBSTACLE_SLOTS obstacles whose far side the tail has not passed, and where the
         // trace passes their near edge, centre and far edge.
         let fresh = |env: &Env| -> Vec<(usize, [u64; 3])> {
             let (r, tail_y) = (env.cfg.robot.half_width, env.tail_y());
             let trace = env.sim.trace();
-            let ahead = env
-                .scenario
-                .obstacles
-                .iter()
-                .enumerate()
-                .filter(|(_, o)| o.center[1] + o.half_extents()[1] + r >= tail_y);
+            let ahead = env.scenario.obstacles.iter().enumerate().filter(|(_, o)| o.far_y() + r >= tail_y);
             ahead
                 .take(OBSTACLE_SLOTS)
-                .map(|(i, o)| {
-                    let hd = o.half_extents()[1];
-                    (
-                        i,
-                        [o.center[1] - hd, o.center[1], o.center[1] + hd]
-                            .map(|y| (trace.x_at_y(y) - o.center[0]).to_bits()),
-                    )
-                })
+                .map(|(i, o)| (i, edges(o).map(|y| (trace.x_at_y(y) - o.center[0]).to_bits())))
                 .collect()
         };
         let kept = |env: &Env| -> Vec<(usize, [u64; 3])> {
             let u = &env.upcoming;
             (0..u.count).map(|s| (u.obstacles[s], u.trace_dx[s].map(f64::to_bits))).collect()
         };
+        // The observation's slots against the trace's x found by Newton from the head's progress.
+        let check_observation = |env: &Env, step: usize| {
+            let mut obs = [0.0f32; OBS_DIM];
+            env.observe(&mut obs);
+            let (sim, slots) = (&env.sim, fresh(env));
+            let from_head = |y: f64| {
+                let guess = sim.eta() + (y - sim.head()[1]) / sim.trace().last().bessel_j0();
+                sim.trace().position(sim.trace().eta_at_y(y, guess))[0]
+            };
+            for slot in 0..OBSTACLE_SLOTS {
+                let base = BASE_LEN + slot * SLOT_LEN;
+                let Some(&(i, _)) = slots.get(slot) else {
+                    assert_eq!(obs[base], 0.0, "step {step}: slot {slot} is empty");
+                    continue;
+                };
+                let o = &env.scenario.obstacles[i];
+                assert_eq!(obs[base + 2], (o.center[1] - sim.head()[1]) as f32, "step {step}: slot {slot}'s obstacle");
+                for (k, y) in edges(o).into_iter().enumerate() {
+                    let expected = (from_head(y) - o.center[0]) as f32;
+                    assert!((obs[base + 7 + k] - expected).abs() <= 1e-6, "step {step}, slot {slot}, edge {k}");
+                }
+            }
+        };
         let mut env = Env::new(EnvConfig::default(), slalom(0.8), 0.3).unwrap();
         assert_eq!(kept(&env), fresh(&env));
+        check_observation(&env, 0);
         let (mut moved_by_a_switch, mut restarts) = (0, 0);
         for k in 0..150 {
             let (before, segments) = (kept(&env), env.sim.trace().segments().len());
@@ -787,6 +796,7 @@ mod tests {
             env.step(action).unwrap();
             let now = kept(&env);
             assert_eq!(now, fresh(&env), "step {k}");
+            check_observation(&env, k);
             if env.sim.trace().segments().len() != segments {
                 moved_by_a_switch +=
                     now.iter().filter(|(i, dx)| before.iter().any(|(j, old)| i == j && dx != old)).count();
@@ -795,6 +805,7 @@ mod tests {
                 env.reset(Some(slalom(0.6 + 0.1 * (restarts % 3) as f64)), 0.2 * k as f64).unwrap();
                 restarts += 1;
                 assert_eq!(kept(&env), fresh(&env), "reset after step {k}");
+                check_observation(&env, k);
             }
         }
         assert!(moved_by_a_switch > 0 && restarts > 0, "{moved_by_a_switch} {restarts}");

@@ -40,6 +40,11 @@ impl Obstacle {
         }
     }
 
+    /// y of the obstacle's far side (its bounding box's largest y), m.
+    pub fn far_y(&self) -> f64 {
+        self.center[1] + self.half_extents()[1]
+    }
+
     /// Distance from the segment ab to the obstacle (0 if they overlap), m.
     pub fn segment_distance(&self, a: [f64; 2], b: [f64; 2]) -> f64 {
         match self.shape {

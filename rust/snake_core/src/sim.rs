@@ -590,7 +590,7 @@ impl Simulator {
             self.rk.dense_into(&self.state, tau, 0.5 * h / tau, &mut self.mid);
         }
         self.saved.copy_from_slice(&self.state);
-        let saved_trace_len = self.trace.segments().len();
+        let saved_trace = self.trace.checkpoint();
         std::mem::swap(&mut self.state, &mut self.next);
         let t0 = self.t;
         self.t += tau;
@@ -611,7 +611,7 @@ impl Simulator {
             Err(e) => {
                 std::mem::swap(&mut self.state, &mut self.saved);
                 self.t = t0;
-                self.trace.truncate(saved_trace_len);
+                self.trace.restore(saved_trace);
                 Err(e)
             }
         }

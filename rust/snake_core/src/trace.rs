@@ -232,14 +232,20 @@ fn for_multiples(u: f64, mut f: impl FnMut(usize, f64, f64)) {
     }
 }
 
+/// A trace's segment count and last segment, from which [`Trace::restore`] undoes later switches.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TraceCheckpoint {
+    len: usize,
+    last: Segment,
+}
+
 /// The whole designed trace: segments in increasing `eta_start`. The first segment extends
 /// backward without limit (the body lies on it at the start).
 #[derive(Clone)]
 pub struct Trace {
     segments: Vec<Segment>,
-    /// Counts the changes of this trace (its copies count on from it), so that what is computed
-    /// from the trace can be kept until it changes. Not part of the trace's value (`PartialEq`,
-    /// `Debug`).
+    /// Counts the changes of this trace, so that what is computed from it can be kept until it
+    /// changes. Not part of the trace's value (`PartialEq`, `Debug`).
     revision: u64,
 }
 
@@ -270,9 +276,22 @@ impl Trace {
         self.revision += 1;
     }
 
-    /// Changes so far: equal revisions of one trace (or of its copies) mean an equal trace.
+    /// Changes so far: while it stays the same, so does this trace.
     pub fn revision(&self) -> u64 {
         self.revision
+    }
+
+    /// What `restore` needs to undo the switches made after this call.
+    pub(crate) fn checkpoint(&self) -> TraceCheckpoint {
+        TraceCheckpoint { len: self.segments.len(), last: *self.last() }
+    }
+
+    /// Undo the switches made since `checkpoint` (that of a failed step), including one that
+    /// replaced the last segment by starting where it started.
+    pub(crate) fn restore(&mut self, checkpoint: TraceCheckpoint) {
+        self.segments.truncate(checkpoint.len);
+        *self.segments.last_mut().expect("a trace has at least one segment") = checkpoint.last;
+        self.revision += 1;
     }
 
     pub fn segments(&self) -> &[Segment] {
@@ -338,12 +357,6 @@ impl Trace {
             s.start_xy[0] += dx;
             s.axis_x += dx;
         }
-        self.revision += 1;
-    }
-
-    /// Drop the segments after the first `len` (undo of a failed switch).
-    pub(crate) fn truncate(&mut self, len: usize) {
-        self.segments.truncate(len.max(1));
         self.revision += 1;
     }
 
@@ -496,9 +509,9 @@ mod tests {
     /// `x_at_y` is where the trace reaches y, behind, across and beyond switches, at amplitudes
     /// up to 1.3 rad (the env's actions reach 1.1; near W_MAX = 1.5, where the trace turns almost
     /// across the course, Newton's eight steps stop ~1e-6 m short); every change of the trace
-    /// moves its revision, and nothing else does.
+    /// moves its revision; a checkpoint undoes the switches after it.
     #[test]
-    fn x_at_y_is_on_the_trace_and_each_change_is_a_revision() {
+    fn x_at_y_is_on_the_trace_each_change_is_a_revision_and_checkpoints_undo_switches() {
         let mut trace = Trace::new(Gait::default(), 0.4, [0.2, 0.0]);
         let mut revision = trace.revision();
         let mut changed = |trace: &Trace, changed: bool| {
@@ -518,10 +531,15 @@ mod tests {
             let x = trace.x_at_y(point[1]);
             assert!((x - point[0]).abs() < 1e-9, "eta {eta}: x {x} against {point:?}");
         }
-        let _ = (trace.segment_at(2.0), trace.axis_if_switched(12.0, &SeriesGait::new(Gait::default())));
-        changed(&trace, false);
-        trace.truncate(2);
+        // A checkpoint undoes later switches, one that replaced the last segment included.
+        let (before, checkpoint) = (trace.clone(), trace.checkpoint());
+        let eta_last = trace.last().eta_start;
+        trace.switch(eta_last, Gait::new(0.7, 2.0).unwrap(), SwitchRule::Naive).unwrap();
+        trace.switch(eta_last + 2.0, Gait::new(0.9, 1.5).unwrap(), SwitchRule::Naive).unwrap();
+        assert_eq!(trace.segments().len(), before.segments().len() + 1, "the first switch replaced the last segment");
+        trace.restore(checkpoint);
         changed(&trace, true);
+        assert_eq!(trace, before);
         trace.restart(Gait::default(), 0.0, [0.0, 0.0]);
         changed(&trace, true);
         assert_eq!(trace, Trace::new(Gait::default(), 0.0, [0.0, 0.0]), "the revision is not part of the value");
