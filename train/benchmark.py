@@ -12,7 +12,7 @@ env, and PPO training with three kinds of VecEnv. Prints one markdown table, wri
    (N x vector steps / time), per-env cost, 2-thread speedup and, at the largest N, the per-env
    cost relative to the single env's step (the speedup also as the median of the per-repeat
    ratios, each repeat's two runs being back to back, and their range; and as the ratio of the
-   median step times with 1 and 2 threads, their steps alternating in blocks of 16, which a step
+   median step times with 1 and 2 threads, their steps alternating one by one, which a step
    stalled by the VM's host does not move; the repeats go round every (N, T) in turn, so each
    N's spread over the whole section). Each repeat runs about --steps env steps. With
    NEXT_STEP autoreset the step after an episode's end only resets (no simulation) yet counts
@@ -47,8 +47,6 @@ import snake_avoid  # noqa: F401 - registers SnakeAvoid-v0
 
 SNAKE, SWIMMER = "SnakeAvoid-v0", "Swimmer-v5"
 THREADS = (1, 2)
-# How long the native vector env's pool threads wait awake after a step (STAY_AWAKE in batch.rs).
-POOL_AWAKE_S = 0.002
 PPO_VEC_ENVS = ("native", "dummy", "subproc")
 K = TypeVar("K", bound=Hashable)
 
@@ -116,23 +114,20 @@ def vector_run(venv: gym.vector.VectorEnv, vector_steps: int) -> Callable[[], fl
     return run
 
 
-def stepwise_speedup(slow: gym.vector.VectorEnv, fast: gym.vector.VectorEnv, vector_steps: int,
-                     block: int = 16) -> float:
-    """The median step time of `slow` over that of `fast`, their steps alternating in blocks of
-    `block`, so that both see the machine of the moment and a stalled step (a core taken away for a
-    while) moves neither median. Each block is followed by a pause longer than the native env's
-    pool threads stay awake after a step (STAY_AWAKE in batch.rs), so that no step runs beside the
-    other env's waiting thread; the first step of a block, which wakes that env's pool, is one of
-    `block` and does not move the median."""
+def stepwise_speedup(slow: gym.vector.VectorEnv, fast: gym.vector.VectorEnv, vector_steps: int) -> float:
+    """The median step time of `slow` over that of `fast`, their steps alternating one by one, so
+    that each pair of steps sees the machine of the moment and a stalled step (a core taken away
+    for a while) moves neither median. (`fast`'s pool thread waits awake on the other core during
+    `slow`'s steps, as between its own. Pausing between blocks of steps instead, longer than it
+    stays awake, let Linux wake it onto the caller's core: the 2-thread steps then ran at 1-thread
+    speed for the whole block.)"""
+    actions = [(slow.action_space.sample(), fast.action_space.sample()) for _ in range(vector_steps)]
     times: tuple[list[float], list[float]] = ([], [])
-    for _ in range(max(1, vector_steps // block)):
-        for venv, ts in zip((slow, fast), times):
-            actions = [venv.action_space.sample() for _ in range(block)]
-            for action in actions:
-                start = time.perf_counter()
-                venv.step(action)
-                ts.append(time.perf_counter() - start)
-            time.sleep(POOL_AWAKE_S * 3)
+    for pair in actions:
+        for venv, action, ts in zip((slow, fast), pair, times):
+            start = time.perf_counter()
+            venv.step(action)
+            ts.append(time.perf_counter() - start)
     return statistics.median(times[0]) / statistics.median(times[1])
 
 

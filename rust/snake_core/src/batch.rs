@@ -103,8 +103,7 @@ pub struct BatchEnv {
 /// How long the pool's threads stay awake after a step, waiting for the next one: a sleeping
 /// thread takes ~100 us to wake on a small VM, which at N = 16 was a quarter of a step, and SB3's
 /// PPO leaves ~1 ms between steps (inference and bookkeeping). Awake threads yield their core to
-/// any other runnable thread, so the wait takes CPU time only from an idle core. (train/benchmark.py's
-/// POOL_AWAKE_S is this.)
+/// any other runnable thread, so the wait takes CPU time only from an idle core.
 const STAY_AWAKE: Duration = Duration::from_micros(2000);
 
 impl BatchEnv {
