@@ -37,7 +37,7 @@ class Args:
     scenario_family: str = "mixed"
     """Scenario family to train on (see snake_avoid.scenarios)."""
     vec_env: str = "native"
-    """Vectorisation: native (Rust batch, rayon), subproc (SB3 SubprocVecEnv) or dummy (DummyVecEnv)."""
+    """Vectorisation: native (Rust batch, threaded), subproc (SB3 SubprocVecEnv) or dummy (DummyVecEnv)."""
     n_envs: int | None = None
     """Parallel environments (default: the hyperparameter file's)."""
     num_threads: int = 2

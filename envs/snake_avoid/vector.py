@@ -1,7 +1,7 @@
-"""The native batched SnakeAvoid-v0: all sub-environments step in Rust, in parallel (rayon) with
-the GIL released. Sub-environment i draws its scenarios from its own generator seeded with
-seed + i, exactly as N single environments reset with seeds seed, seed + 1, ..., so a vector env
-gives the same trajectories as N single ones.
+"""The native batched SnakeAvoid-v0: all sub-environments step in Rust, in parallel on the core's
+worker threads, with the GIL released. Sub-environment i draws its scenarios from its own
+generator seeded with seed + i, exactly as N single environments reset with seeds seed, seed + 1,
+..., so a vector env gives the same trajectories as N single ones.
 
 Ended episodes restart inside the core's step (`BatchEnv.step_autoreset`, both autoreset
 modes), so a step is one call into Rust: the core draws each new episode's scenario itself, from
