@@ -7,9 +7,10 @@
 //! wake from parking, and a waiting worker starts within ~1 us.
 //!
 //! Measured against the rayon pool this replaced (a scope per step, each pool thread queueing its
-//! own wait for the next one), 16-env batch steps on 2 threads in Rust, medians of 4,000 steps,
-//! separate processes alternated: 63.2-64.4 us against 63.9-68.6 us (1.82-1.87x one thread
-//! against 1.69-1.75x).
+//! own wait for the next one), 16-env batch steps without switches on 2 threads in Rust, 25
+//! rounds of 2,000 steps in 5 pairs of alternated processes (2026-12-18, a noisy spell of the VM):
+//! median step 64.4 against 70.4 us; speedup over one thread 1.75x against 1.64x (medians of the
+//! rounds; quartiles 1.65-1.82x against 1.56-1.77x).
 
 use std::any::Any;
 use std::cell::UnsafeCell;
