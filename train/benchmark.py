@@ -117,7 +117,7 @@ def vector_run(venv: gym.vector.VectorEnv, vector_steps: int) -> Callable[[], fl
 def stepwise_speedup(slow: gym.vector.VectorEnv, fast: gym.vector.VectorEnv, vector_steps: int) -> float:
     """The median step time of `slow` over that of `fast`, their steps alternating one by one, so
     that each pair of steps sees the machine of the moment and a stalled step (a core taken away
-    for a while) moves neither median. (`fast`'s pool thread waits awake on the other core during
+    for a while) moves neither median. (`fast`'s worker thread waits awake on the other core during
     `slow`'s steps, as between its own. Pausing between blocks of steps instead, longer than it
     stays awake, let Linux wake it onto the caller's core: the 2-thread steps then ran at 1-thread
     speed for the whole block.)"""

@@ -1,5 +1,6 @@
-//! Many environments stepped together, in parallel on worker threads ([`crate::workers`]). Each environment runs the
-//! same code as a single one, so a batch reproduces single environments bit for bit.
+//! Many environments stepped together, in parallel on worker threads ([`crate::workers`]). Each
+//! environment runs the same code as a single one, so a batch reproduces single environments bit
+//! for bit.
 //!
 //! Two ways to step: [`BatchEnv::step`] runs one explicit [`Command`] per environment, and
 //! [`BatchEnv::step_autoreset`] steps every environment and restarts those whose episode ended,
@@ -216,7 +217,7 @@ impl BatchEnv {
             result
         };
         let jobs = self.envs.iter_mut().zip(self.episodes.iter_mut()).zip(commands).zip(obs).zip(infos.iter_mut());
-        for_each_parallel(self.workers.as_ref(), jobs, work)
+        for_each_parallel(self.workers.as_mut(), jobs, work)
     }
 
     /// Step every env with its action (N x 3); an env whose episode ends is restarted, in a
@@ -279,7 +280,7 @@ impl BatchEnv {
             .zip(obs.chunks_mut(OBS_DIM))
             .zip(final_obs.chunks_mut(OBS_DIM))
             .zip(outcomes.iter_mut());
-        for_each_parallel(self.workers.as_ref(), jobs, work)
+        for_each_parallel(self.workers.as_mut(), jobs, work)
     }
 }
 
@@ -309,7 +310,7 @@ fn check_action(a: &[f64; 3]) -> SimResult<()> {
 /// not at all: see [`Workers::run`]) leaves no job undone. A single job runs on the calling
 /// thread.
 fn for_each_parallel<J: Send>(
-    workers: Option<&Workers>,
+    workers: Option<&mut Workers>,
     jobs: impl ExactSizeIterator<Item = J>,
     work: impl Fn(J) -> SimResult<()> + Sync,
 ) -> SimResult<()> {

@@ -54,8 +54,8 @@ struct Shared {
     panic: Mutex<Option<Box<dyn Any + Send>>>,
 }
 
-// SAFETY: `task` is written by the caller only while no worker may read it (see `Workers::run`);
-// everything else is atomics and a mutex.
+// SAFETY: `task` is written only in `Workers::run` (one at a time: it takes `&mut Workers`), while
+// no worker may read it; everything else is atomics and a mutex.
 unsafe impl Sync for Shared {}
 
 struct WorkerState {
@@ -94,14 +94,16 @@ impl Workers {
         self.threads.len() + 1
     }
 
-    /// Run `task(0)` here and `task(i)` on worker i (unless it has not started by the time
-    /// `task(0)` returns: `task` must then do without it). Returns once every share that started
-    /// has ended; a panic of any share is resumed here.
-    pub fn run(&self, task: Task<'_>) {
+    /// Run `task(0)` here and `task(i)` on worker i, unless worker i has not claimed its share
+    /// by the time the caller checks, after `task(0)`: `task` must then do without it. Returns
+    /// once every claimed share has ended; a panic of any share is resumed here (the caller's
+    /// own first).
+    pub fn run(&mut self, task: Task<'_>) {
         let shared = &*self.shared;
-        // SAFETY: workers read `task` only in a step whose share they claimed, and this call
-        // returns only once every share of its step is done or cancelled, so the reference never
-        // outlives `task`. No worker reads it now: the last step's shares are all settled.
+        // SAFETY: workers read `task` only in a step whose share they claimed, and this call (the
+        // only one: it borrows `self` mutably) returns or unwinds only once every share of its
+        // step is done or cancelled, so the reference never outlives `task`. No worker reads it
+        // now: the last step's shares are all settled.
         unsafe { *shared.task.get() = Some(std::mem::transmute::<Task<'_>, Task<'static>>(task)) };
         let step = shared.step.0.fetch_add(1, Ordering::SeqCst) + 1;
         for (state, thread) in shared.workers.iter().zip(&self.threads) {
@@ -126,10 +128,8 @@ impl Workers {
         }
         // SAFETY: as above: every share of this step is settled.
         unsafe { *shared.task.get() = None };
-        if let Some(panic) = shared.panic.lock().unwrap_or_else(PoisonError::into_inner).take() {
-            resume_unwind(panic);
-        }
-        if let Err(panic) = mine {
+        let theirs = shared.panic.lock().unwrap_or_else(PoisonError::into_inner).take();
+        if let Some(panic) = mine.err().or(theirs) {
             resume_unwind(panic);
         }
     }
@@ -140,7 +140,7 @@ impl Drop for Workers {
         self.shared.quit.store(true, Ordering::SeqCst);
         for thread in self.threads.drain(..) {
             thread.thread().unpark();
-            // A worker's share never panics out of it (caught in `work`).
+            // A worker that died (see `work`) has nothing to report.
             let _ = thread.join();
         }
     }
@@ -181,13 +181,24 @@ fn work(shared: &Shared, index: usize) {
         if claim < 2 * step
             && state.claim.compare_exchange(claim, 2 * step, Ordering::AcqRel, Ordering::Acquire).is_ok()
         {
+            // The share is done when this ends, however it ends: the caller waits for it.
+            let _done = Done(&state.done, step);
             // SAFETY: set before the step was counted, kept until this share is done.
             let task = unsafe { *shared.task.get() }.expect("a step's task is set before the step begins");
             if let Err(panic) = catch_unwind(AssertUnwindSafe(|| task(index))) {
-                *shared.panic.lock().unwrap_or_else(PoisonError::into_inner) = Some(panic);
+                // The first panic of the step is the one resumed.
+                shared.panic.lock().unwrap_or_else(PoisonError::into_inner).get_or_insert(panic);
             }
-            state.done.store(step, Ordering::Release);
         }
+    }
+}
+
+/// Stores the step in `done` when dropped.
+struct Done<'a>(&'a AtomicU64, u64);
+
+impl Drop for Done<'_> {
+    fn drop(&mut self) {
+        self.0.store(self.1, Ordering::Release);
     }
 }
 
@@ -209,7 +220,7 @@ mod tests {
     /// shares not started rather than waiting for them; no share ever runs twice.
     #[test]
     fn each_share_runs_once_and_late_ones_are_cancelled() {
-        let workers = Workers::new(3).unwrap();
+        let mut workers = Workers::new(3).unwrap();
         assert_eq!(workers.threads(), 4);
         let runs: Vec<AtomicUsize> = (0..4).map(|_| AtomicUsize::new(0)).collect();
         let mut cancelled = 0;
@@ -241,7 +252,7 @@ mod tests {
     /// A panic in a worker's share reaches the caller, and the workers go on with later steps.
     #[test]
     fn a_workers_panic_reaches_the_caller_and_later_steps_run() {
-        let workers = Workers::new(1).unwrap();
+        let mut workers = Workers::new(1).unwrap();
         for _ in 0..20 {
             let started = AtomicUsize::new(0);
             let result = catch_unwind(AssertUnwindSafe(|| {
@@ -263,5 +274,29 @@ mod tests {
             }
         });
         assert_eq!(ran.load(Ordering::SeqCst), 2);
+    }
+
+    /// A panic in the caller's own share comes out of `run` only after the worker's share, which
+    /// still uses the task, has ended.
+    #[test]
+    fn the_callers_panic_waits_for_the_workers_share() {
+        let mut workers = Workers::new(1).unwrap();
+        for _ in 0..20 {
+            let (started, finished) = (AtomicUsize::new(0), AtomicUsize::new(0));
+            let result = catch_unwind(AssertUnwindSafe(|| {
+                workers.run(&|i| {
+                    if i == 1 {
+                        started.fetch_add(1, Ordering::SeqCst);
+                        std::thread::sleep(Duration::from_millis(2));
+                        finished.fetch_add(1, Ordering::SeqCst);
+                    } else {
+                        wait_for(&started, 1);
+                        panic!("share 0");
+                    }
+                })
+            }));
+            assert!(result.is_err());
+            assert_eq!(finished.load(Ordering::SeqCst), 1, "run returned while the worker's share ran");
+        }
     }
 }

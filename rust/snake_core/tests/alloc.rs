@@ -123,9 +123,9 @@ fn episode_restarts_do_not_allocate() {
 
 #[test]
 fn batch_steps_with_drawn_restarts_do_not_allocate() {
-    // One thread (a pool's bookkeeping allocates), episodes truncated after 3 steps: every fourth
-    // step restarts each env in a newly drawn scenario, its storage reused once a slalom (the most
-    // obstacles) has been drawn into each of its buffers.
+    // One thread (a multi-threaded step allocates its job slots), episodes truncated after 3 steps:
+    // every fourth step restarts each env in a newly drawn scenario, its storage reused once a
+    // slalom (the most obstacles) has been drawn into each of its buffers.
     let count = 4;
     let envs = (0..count)
         .map(|i| {
