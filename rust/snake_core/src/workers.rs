@@ -25,7 +25,7 @@ use std::time::{Duration, Instant};
 /// (inference and bookkeeping).
 pub const STAY_AWAKE: Duration = Duration::from_micros(2000);
 
-/// Spin-loop hints between two looks at the step counter before a waiting worker yields.
+/// Looks at the step counter, a spin-loop hint after each, before a waiting worker yields its core.
 const SPINS: usize = 32;
 
 /// A value on cache lines of its own (128 bytes: a pair, for the adjacent-line prefetcher), so
@@ -163,6 +163,9 @@ fn work(shared: &Shared, index: usize) {
             }
             if idle_since.elapsed() < STAY_AWAKE {
                 for _ in 0..SPINS {
+                    if shared.step.0.load(Ordering::Relaxed) != seen {
+                        break;
+                    }
                     std::hint::spin_loop();
                 }
                 std::thread::yield_now();
