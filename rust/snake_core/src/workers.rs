@@ -66,6 +66,16 @@ struct WorkerState {
     parked: AtomicBool,
 }
 
+impl WorkerState {
+    /// Settle the worker's share of `step`, as taken by the worker or cancelled by the caller,
+    /// unless the other side has already: true if this call settled it.
+    fn settle(&self, step: u64, cancel: bool) -> bool {
+        let claim = self.claim.load(Ordering::Acquire);
+        let settled = 2 * step + cancel as u64;
+        claim < 2 * step && self.claim.compare_exchange(claim, settled, Ordering::AcqRel, Ordering::Acquire).is_ok()
+    }
+}
+
 impl Workers {
     /// `count` worker threads (shares 1..=count).
     pub fn new(count: usize) -> std::io::Result<Self> {
@@ -114,11 +124,7 @@ impl Workers {
         let mine = catch_unwind(AssertUnwindSafe(|| task(0)));
         for state in &shared.workers {
             let state = &state.0;
-            let claim = state.claim.load(Ordering::Acquire);
-            let unclaimed = claim < 2 * step;
-            if unclaimed
-                && state.claim.compare_exchange(claim, 2 * step + 1, Ordering::AcqRel, Ordering::Acquire).is_ok()
-            {
+            if state.settle(step, true) {
                 continue;
             }
             while state.done.load(Ordering::Acquire) != step {
@@ -180,10 +186,7 @@ fn work(shared: &Shared, index: usize) {
             }
         };
         seen = step;
-        let claim = state.claim.load(Ordering::Acquire);
-        if claim < 2 * step
-            && state.claim.compare_exchange(claim, 2 * step, Ordering::AcqRel, Ordering::Acquire).is_ok()
-        {
+        if state.settle(step, false) {
             // The share is done when this ends, however it ends: the caller waits for it.
             let _done = Done(&state.done, step);
             // SAFETY: set before the step was counted, kept until this share is done.
