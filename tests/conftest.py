@@ -107,7 +107,11 @@ def _start_stubtest() -> None:
     env = {**os.environ, "MYPY_CACHE_DIR": str(workdir / "mypy_cache")}
     proc = subprocess.Popen(
         [sys.executable, "-m", "mypy.stubtest", "snake_avoid._core"],
-        stdout=out, stderr=subprocess.STDOUT, text=True, env=env, cwd=workdir,
+        stdout=out,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+        cwd=workdir,
     )
     _stubtest.update(proc=proc, out=out, workdir=workdir)
 

@@ -56,6 +56,7 @@ SIM_ARRAYS = (
 
 # ----------------------------------------------------------------------------- hashing
 
+
 def _feed(h: "hashlib._Hash", value: Any) -> None:
     """Feed `value` into `h` exactly: arrays by dtype, shape and bytes, floats by hex."""
     if isinstance(value, np.ndarray):
@@ -115,6 +116,7 @@ def assert_identical(a: Any, b: Any, where: str = "") -> None:
 
 # ----------------------------------------------------------------------------- simulator
 
+
 def sim_snapshot(sim: Any) -> dict[str, Any]:
     """Everything observable about a Simulator's state."""
     snap: dict[str, Any] = {name: np.array(getattr(sim, name), copy=True) for name in SIM_ARRAYS}
@@ -155,6 +157,7 @@ def simulator_digest() -> str:
 
 # ----------------------------------------------------------------------------- env
 
+
 def random_actions(seed: int, count: int, shape: tuple[int, ...] = (3,)) -> np.ndarray:
     """Actions uniform in [-1, 1] (about half of them request a switch)."""
     return np.random.default_rng(seed).uniform(-1.0, 1.0, (count, *shape)).astype(np.float32)
@@ -175,7 +178,14 @@ def env_rollout(env: Any, seed: int, actions: np.ndarray, same_step: bool = Fals
             needs_reset = False
             continue
         obs, reward, terminated, truncated, info = env.step(a)
-        rec = {"obs": obs, "reward": float(reward), "terminated": bool(terminated), "truncated": bool(truncated), "info": info, "reset": False}
+        rec = {
+            "obs": obs,
+            "reward": float(reward),
+            "terminated": bool(terminated),
+            "truncated": bool(truncated),
+            "info": info,
+            "reset": False,
+        }
         if terminated or truncated:
             if same_step:
                 rec["final_obs"] = obs
@@ -201,8 +211,14 @@ def episode_digest(seed: int, steps: int, **env_kwargs: Any) -> str:
 
 def run_python(code: str, timeout: float = 120.0) -> str:
     """Run `code` in a fresh interpreter (with this folder importable); return its last stdout line."""
-    env = {**os.environ, "PYTHONHASHSEED": "12345", "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")])}
-    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env, cwd=TESTS_DIR)
+    env = {
+        **os.environ,
+        "PYTHONHASHSEED": "12345",
+        "PYTHONPATH": os.pathsep.join([str(TESTS_DIR), os.environ.get("PYTHONPATH", "")]),
+    }
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env, cwd=TESTS_DIR
+    )
     assert res.returncode == 0, f"subprocess failed ({res.returncode}):\n{res.stdout}\n{res.stderr}"
     lines = res.stdout.strip().splitlines()
     assert lines, f"subprocess printed nothing; stderr:\n{res.stderr}"

@@ -67,7 +67,7 @@ def test_perturbed_demonstrations_show_the_planner_recovering() -> None:
     for name in ("obs", "actions", "rewards", "episode", "success"):
         np.testing.assert_array_equal(getattr(noisy, name), getattr(again, name))
     # Random actions moved the episodes off the planner's own path, and it still passes most.
-    assert not np.array_equal(noisy.obs[:len(clean)], clean.obs[:len(noisy)])
+    assert not np.array_equal(noisy.obs[: len(clean)], clean.obs[: len(noisy)])
     assert noisy.success.mean() >= 0.5
     with pytest.raises(ValueError, match="perturb"):
         collect(Planner(SMALL), scenarios, perturb=1.5)
@@ -100,13 +100,19 @@ def test_planner_returns_to_the_nominal_gait_once_every_obstacle_is_passed(pass_
         _, _, terminated, _, info = env.step(NO_SWITCH)
     assert info["is_success"] and env.unwrapped.core.gait[0] == pytest.approx(0.5)
     cfg = env.unwrapped._config
-    np.testing.assert_array_equal(Planner(SMALL).plan(env.unwrapped),
-                                  [env.unwrapped.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)])
+    np.testing.assert_array_equal(
+        Planner(SMALL).plan(env.unwrapped), [env.unwrapped.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)]
+    )
 
 
 def test_discounted_returns_restart_at_every_episode() -> None:
-    d = Demonstrations(np.zeros((5, OBS_DIM), np.float32), np.zeros((5, 3), np.float32),
-                       np.array([1.0, 2.0, 3.0, 4.0, 5.0]), np.array([0, 0, 0, 1, 1]), np.array([True, False]))
+    d = Demonstrations(
+        np.zeros((5, OBS_DIM), np.float32),
+        np.zeros((5, 3), np.float32),
+        np.array([1.0, 2.0, 3.0, 4.0, 5.0]),
+        np.array([0, 0, 0, 1, 1]),
+        np.array([True, False]),
+    )
     np.testing.assert_allclose(d.discounted_returns(0.5), [1 + 0.5 * 2 + 0.25 * 3, 2 + 0.5 * 3, 3, 4 + 0.5 * 5, 5])
     kept = d.successful()
     assert len(kept) == 3 and list(kept.episode) == [0, 0, 0] and list(kept.success) == [True]
@@ -122,7 +128,9 @@ def test_demonstrations_round_trip_through_a_file(demos: Demonstrations, tmp_pat
 def test_action_targets_mask_unused_entries_and_balance_switches() -> None:
     from train.bc import MIN_SWITCH_TARGET, action_targets
 
-    actions = np.array([[0.3, -0.2, 0.5], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [0.1, 0.1, 1e-6]], np.float32)
+    actions = np.array(
+        [[0.3, -0.2, 0.5], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [0.0, 0.0, -1.0], [0.1, 0.1, 1e-6]], np.float32
+    )
     targets, weights = action_targets(actions, balance=1.0)
     assert list(targets[:, 2]) == pytest.approx([0.5, -1, -1, -1, MIN_SWITCH_TARGET])
     assert list(weights[:, 0]) == [1, 0, 0, 0, 1]
@@ -167,9 +175,13 @@ def test_cloning_with_relabelled_states_fits_their_actions_but_not_their_returns
     # States the demonstrations never show, labelled "switch to the flattest gait now": the clone
     # must follow the labels, and its value fit must be over the demonstrations' returns alone.
     rng = np.random.default_rng(0)
-    extra = Demonstrations(demos.obs[:40] + rng.normal(0, 3, (40, OBS_DIM)).astype(np.float32),
-                           np.tile(np.float32([-1.0, -1.0, 0.8]), (40, 1)), np.zeros(40),
-                           np.zeros(40, np.int64), np.array([True]))
+    extra = Demonstrations(
+        demos.obs[:40] + rng.normal(0, 3, (40, OBS_DIM)).astype(np.float32),
+        np.tile(np.float32([-1.0, -1.0, 0.8]), (40, 1)),
+        np.zeros(40),
+        np.zeros(40, np.int64),
+        np.array([True]),
+    )
     fitted = bc.clone(model, demos, bc.CloneConfig(epochs=60, batch_size=64), relabelled=extra)
     venv = model.get_vec_normalize_env()
     with torch.no_grad():
@@ -185,4 +197,4 @@ def test_cloning_with_relabelled_states_fits_their_actions_but_not_their_returns
 def test_concatenated_demonstrations_renumber_the_episodes(demos: Demonstrations) -> None:
     both = Demonstrations.concatenate([demos, demos])
     assert len(both) == 2 * len(demos) and len(both.success) == 2 * len(demos.success)
-    np.testing.assert_array_equal(both.episode[len(demos):], demos.episode + len(demos.success))
+    np.testing.assert_array_equal(both.episode[len(demos) :], demos.episode + len(demos.success))

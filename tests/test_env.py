@@ -20,14 +20,24 @@ from snake_avoid import InvalidParameterError, _core
 from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.scenarios import FAMILIES, Obstacle, Scenario, draw_set, load, sample, save
 
-REWARD_KEYS = {"reward_progress", "reward_contact", "reward_axis", "reward_path", "reward_energy", "reward_success",
-               "reward_clearance", "reward_axis_peak"}
+REWARD_KEYS = {
+    "reward_progress",
+    "reward_contact",
+    "reward_axis",
+    "reward_path",
+    "reward_energy",
+    "reward_success",
+    "reward_clearance",
+    "reward_axis_peak",
+}
 BODY_COLOUR = (40, 110, 200)
 CONTACT_RED = (220, 30, 30)
 BACKGROUND = (246, 244, 238)
 
 
-def run_nominal(env: gym.Env, scenario: dict[str, Any], max_steps: int = 300) -> list[tuple[np.ndarray, float, bool, bool, dict]]:
+def run_nominal(
+    env: gym.Env, scenario: dict[str, Any], max_steps: int = 300
+) -> list[tuple[np.ndarray, float, bool, bool, dict]]:
     """Reset into `scenario` and keep the nominal gait until the episode ends."""
     env.reset(options={"scenario": scenario})
     out = []
@@ -169,8 +179,14 @@ def test_default_rk4_step_is_converged(make_env: Callable[..., gym.Env], pass_sc
     """Through switches, the body at the env's 50 ms RK4 step agrees with 2.5 ms steps to a few
     um (three orders below the contact sampling's ~1 mm), and halving the step divides the error by
     about 16: RK4's fourth order (measured 2.2e-5, 1.2e-6, 7.2e-8 m at 100, 50, 25 ms)."""
-    actions = [np.array([0.3, -0.5, 0.4], np.float32), NOMINAL, NOMINAL,
-               np.array([-0.6, 0.8, 0.9], np.float32), NOMINAL, np.array([0.0, 0.0, 0.2], np.float32)]
+    actions = [
+        np.array([0.3, -0.5, 0.4], np.float32),
+        NOMINAL,
+        NOMINAL,
+        np.array([-0.6, 0.8, 0.9], np.float32),
+        NOMINAL,
+        np.array([0.0, 0.0, 0.2], np.float32),
+    ]
     bodies = {}
     for dt in (1e-1, 5e-2, 2.5e-2, 2.5e-3):
         env = make_env(dt=dt, decision_steps=round(0.5 / dt))
@@ -184,10 +200,15 @@ def test_default_rk4_step_is_converged(make_env: Callable[..., gym.Env], pass_sc
 
 
 #: A slalom the nominal gait passes 0.16 m from its obstacles.
-CLOSE_SLALOM = {"family": "slalom", "phase": 3.3887, "obstacles": [
-    {"shape": "rect", "x": -0.977, "y": 6.272, "width": 0.705, "depth": 1.012},
-    {"shape": "circle", "x": 0.741, "y": 11.230, "radius": 0.383},
-    {"shape": "rect", "x": -0.051, "y": 17.049, "width": 0.461, "depth": 0.502}]}
+CLOSE_SLALOM = {
+    "family": "slalom",
+    "phase": 3.3887,
+    "obstacles": [
+        {"shape": "rect", "x": -0.977, "y": 6.272, "width": 0.705, "depth": 1.012},
+        {"shape": "circle", "x": 0.741, "y": 11.230, "radius": 0.383},
+        {"shape": "rect", "x": -0.051, "y": 17.049, "width": 0.461, "depth": 0.502},
+    ],
+}
 
 
 def test_contact_sampling_of_the_default_step(make_env: Callable[..., gym.Env]) -> None:
@@ -279,7 +300,9 @@ def test_core_draws_wait_for_the_bit_generators_lock() -> None:
     rng = np.random.default_rng(5)
     expected = sample("mixed", np.random.default_rng(5))
     drawn: list[Scenario] = []
-    worker = threading.Thread(target=lambda: drawn.append(Scenario.from_drawn(_core.sample_scenario("mixed", rng.bit_generator))))
+    worker = threading.Thread(
+        target=lambda: drawn.append(Scenario.from_drawn(_core.sample_scenario("mixed", rng.bit_generator)))
+    )
     with rng.bit_generator.lock:
         worker.start()
         worker.join(timeout=0.2)
@@ -365,8 +388,9 @@ def test_near_miss_penalty_follows_the_step_clearance(make_env: Callable[..., gy
     assert penalties[0] == 0.0 and penalties[-1] <= -1.0  # far at the start, touching at the end
 
 
-def test_axis_peak_penalty_charges_the_growth_of_the_largest_offset(make_env: Callable[..., gym.Env],
-                                                                    pass_scenario: dict) -> None:
+def test_axis_peak_penalty_charges_the_growth_of_the_largest_offset(
+    make_env: Callable[..., gym.Env], pass_scenario: dict
+) -> None:
     """Summed over an episode, reward_axis_peak = -weight x the largest |axis offset|."""
     env = make_env(reward_axis_peak_weight=2.0)
     env.reset(options={"scenario": pass_scenario})
@@ -427,7 +451,9 @@ def test_contact_without_termination(make_env: Callable[..., gym.Env], collide_s
 
 
 def test_narrow_corridor_wall_contact(env: gym.Env) -> None:
-    steps = run_nominal(env, {"corridor_width": 1.0, "obstacles": [{"shape": "circle", "x": 0.0, "y": 50.0, "radius": 0.1}]})
+    steps = run_nominal(
+        env, {"corridor_width": 1.0, "obstacles": [{"shape": "circle", "x": 0.0, "y": 50.0, "radius": 0.1}]}
+    )
     info = steps[-1][-1]
     assert info["wall_contact"] and not info["obstacle_contact"] and steps[-1][2]
 
@@ -461,8 +487,12 @@ BAD_SCENARIOS = [
 ]
 
 
-@pytest.mark.parametrize(("scenario", "name"), BAD_SCENARIOS, ids=[n + str(i) for i, (_, n) in enumerate(BAD_SCENARIOS)])
-def test_invalid_scenario_raises_and_changes_nothing(make_env: Callable[..., gym.Env], scenario: dict, name: str) -> None:
+@pytest.mark.parametrize(
+    ("scenario", "name"), BAD_SCENARIOS, ids=[n + str(i) for i, (_, n) in enumerate(BAD_SCENARIOS)]
+)
+def test_invalid_scenario_raises_and_changes_nothing(
+    make_env: Callable[..., gym.Env], scenario: dict, name: str
+) -> None:
     env, reference = make_env(), make_env()
     actions = random_actions(1, 6)
     for e in (env, reference):
@@ -510,7 +540,9 @@ BAD_KWARGS = [
 ]
 
 
-@pytest.mark.parametrize(("kwargs", "name"), BAD_KWARGS, ids=[",".join(f"{k}={v}" for k, v in kw.items()) for kw, _ in BAD_KWARGS])
+@pytest.mark.parametrize(
+    ("kwargs", "name"), BAD_KWARGS, ids=[",".join(f"{k}={v}" for k, v in kw.items()) for kw, _ in BAD_KWARGS]
+)
 def test_invalid_constructor_argument(kwargs: dict, name: str) -> None:
     with pytest.raises(InvalidParameterError) as info:
         SnakeAvoidEnv(**kwargs)
@@ -545,7 +577,14 @@ def test_constructor_arguments_take_effect(make_env: Callable[..., gym.Env]) -> 
 
 @pytest.mark.parametrize(
     "bad",
-    [[math.nan, 0.0, 0.0], [0.0, math.inf, 0.0], [0.0, 0.0, -math.inf], [0.0, 0.0], [[0.0, 0.0, 0.0]], [0.0, 0.0, 0.0, 0.0]],
+    [
+        [math.nan, 0.0, 0.0],
+        [0.0, math.inf, 0.0],
+        [0.0, 0.0, -math.inf],
+        [0.0, 0.0],
+        [[0.0, 0.0, 0.0]],
+        [0.0, 0.0, 0.0, 0.0],
+    ],
     ids=["nan", "inf", "-inf", "short", "2d", "long"],
 )
 def test_invalid_action_raises_and_changes_nothing(make_env: Callable[..., gym.Env], bad: list) -> None:
@@ -676,7 +715,9 @@ def test_scenario_families_follow_their_ranges() -> None:
 
 
 def test_scenario_save_load_round_trip(tmp_path: Path) -> None:
-    scenarios = draw_set("mixed", 25, seed=99) + [Scenario.from_dict({"obstacles": [RECT], "corridor_width": 3.0, "phase": -0.25})]
+    scenarios = draw_set("mixed", 25, seed=99) + [
+        Scenario.from_dict({"obstacles": [RECT], "corridor_width": 3.0, "phase": -0.25})
+    ]
     path = tmp_path / "eval.json"
     save(scenarios, path)
     loaded = load(path)

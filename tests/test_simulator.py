@@ -133,7 +133,9 @@ BAD_SWITCH = [
 ]
 
 
-@pytest.mark.parametrize(("kwargs", "message"), BAD_SWITCH, ids=[",".join(f"{k}={v}" for k, v in kw.items()) for kw, _ in BAD_SWITCH])
+@pytest.mark.parametrize(
+    ("kwargs", "message"), BAD_SWITCH, ids=[",".join(f"{k}={v}" for k, v in kw.items()) for kw, _ in BAD_SWITCH]
+)
 def test_switch_rejects_bad_arguments_without_changing_state(kwargs: dict, message: str) -> None:
     sim = Simulator(phase=0.4)
     sim.step(20)
@@ -340,7 +342,17 @@ def test_diagnostics_shapes_and_dtypes(n: int) -> None:
     sim.step(10)
     d = sim.diagnostics()
     arrays = {"torques": (n - 1,), "wheel_speeds": (n,), "link_rates": (n,), "nudot": (2,)}
-    scalars = ("input_power", "dissipated_power", "kinetic_energy", "slip_residual", "f1", "f1_rate", "f2", "f2_rate", "sigma_min")
+    scalars = (
+        "input_power",
+        "dissipated_power",
+        "kinetic_energy",
+        "slip_residual",
+        "f1",
+        "f1_rate",
+        "f2",
+        "f2_rate",
+        "sigma_min",
+    )
     assert set(d) == set(arrays) | set(scalars)
     for name, shape in arrays.items():
         assert isinstance(d[name], np.ndarray) and d[name].shape == shape and d[name].dtype == np.float64, name

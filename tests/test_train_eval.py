@@ -30,18 +30,47 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
 def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A run folder of the real training script, a few hundred steps long."""
     runs = tmp_path_factory.mktemp("runs")
-    run("-m", "train.ppo", "--total-timesteps", "256", "--n-envs", "2", "--eval-freq", "128",
-        "--eval-episodes", "2", "--runs-dir", str(runs), "--no-progress-bar", "--exp-name", "smoke",
-        "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1", "pretrain.episodes=2", "pretrain.epochs=1",
-        "pretrain.dagger={rounds: 1, episodes: 2, every: 8, seed: 778000}")
+    run(
+        "-m",
+        "train.ppo",
+        "--total-timesteps",
+        "256",
+        "--n-envs",
+        "2",
+        "--eval-freq",
+        "128",
+        "--eval-episodes",
+        "2",
+        "--runs-dir",
+        str(runs),
+        "--no-progress-bar",
+        "--exp-name",
+        "smoke",
+        "--overrides",
+        "n_steps=64",
+        "batch_size=64",
+        "n_epochs=1",
+        "pretrain.episodes=2",
+        "pretrain.epochs=1",
+        "pretrain.dagger={rounds: 1, episodes: 2, every: 8, seed: 778000}",
+    )
     (folder,) = runs.iterdir()
     return folder
 
 
 def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     assert trained_run.name.startswith("SnakeAvoid-v0__smoke__1__")
-    for name in ("config.yml", "model.zip", "vecnormalize.pkl", "timing.yml", "evaluations.npz", "best/best_model.zip",
-                 "demos.npz", "pretrain.yml", "relabelled.npz"):
+    for name in (
+        "config.yml",
+        "model.zip",
+        "vecnormalize.pkl",
+        "timing.yml",
+        "evaluations.npz",
+        "best/best_model.zip",
+        "demos.npz",
+        "pretrain.yml",
+        "relabelled.npz",
+    ):
         assert (trained_run / name).exists(), name
     assert any((trained_run / "tb").rglob("events.out.tfevents.*"))
     config = yaml.safe_load((trained_run / "config.yml").read_text())
@@ -77,12 +106,22 @@ def test_training_help_documents_every_argument() -> None:
     assert "Torch threads" in out
 
 
-@pytest.mark.parametrize("override, message", [("no_such=1", "unknown hyperparameter 'no_such'"),
-                                               ("pretrain.no_such=1", "unknown hyperparameter 'pretrain.no_such'"),
-                                               ("n_steps.x=1", "unknown hyperparameter block 'n_steps'")])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("no_such=1", "unknown hyperparameter 'no_such'"),
+        ("pretrain.no_such=1", "unknown hyperparameter 'pretrain.no_such'"),
+        ("n_steps.x=1", "unknown hyperparameter block 'n_steps'"),
+    ],
+)
 def test_unknown_hyperparameter_override_is_refused(override: str, message: str) -> None:
-    result = subprocess.run([sys.executable, "-m", "train.ppo", "--overrides", override], cwd=REPO,
-                            capture_output=True, text=True, timeout=120)
+    result = subprocess.run(
+        [sys.executable, "-m", "train.ppo", "--overrides", override],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert result.returncode != 0 and message in result.stderr
 
 
@@ -112,8 +151,20 @@ def test_evaluation_cli_writes_report_plots_videos_and_is_deterministic(trained_
     save(draw_set("mixed", 3, 7), scenarios)
     reports = []
     for out in (tmp_path / "a", tmp_path / "b"):
-        stdout = run("-m", "snake_avoid.evaluation", "--policies", "no_switch", "handtuned", f"ppo:{trained_run}",
-                     "--scenarios", str(scenarios), "--out", str(out), "--videos", "1").stdout
+        stdout = run(
+            "-m",
+            "snake_avoid.evaluation",
+            "--policies",
+            "no_switch",
+            "handtuned",
+            f"ppo:{trained_run}",
+            "--scenarios",
+            str(scenarios),
+            "--out",
+            str(out),
+            "--videos",
+            "1",
+        ).stdout
         assert "95% CI" in stdout and "handtuned" in stdout
         reports.append((out / "report.json").read_text())
         for name in ("trajectories.png", "success_vs_size.png", "videos/no_switch_0.gif"):
@@ -129,19 +180,47 @@ def test_evaluation_cli_writes_report_plots_videos_and_is_deterministic(trained_
 
 def test_benchmark_smoke_run_reports_every_part(tmp_path: Path) -> None:
     out = tmp_path / "benchmark.json"
-    stdout = run("-m", "train.benchmark", "--quick", "--steps", "20", "--repeats", "1", "--vec-envs", "1", "4",
-                 "--ppo-steps", "64", "--out", str(out)).stdout
+    stdout = run(
+        "-m",
+        "train.benchmark",
+        "--quick",
+        "--steps",
+        "20",
+        "--repeats",
+        "1",
+        "--vec-envs",
+        "1",
+        "4",
+        "--ppo-steps",
+        "64",
+        "--out",
+        str(out),
+    ).stdout
     results = json.loads(out.read_text())["results"]
     rows = [(r["part"], r["config"]) for r in results if r["config"] != "Swimmer-v5"]  # Swimmer: only with mujoco
-    assert rows == [("single env", "SnakeAvoid-v0"), ("vector env", "N=1 T=1"), ("vector env", "N=1 T=2"),
-                    ("vector env", "N=4 T=1"), ("vector env", "N=4 T=2"), ("PPO", "native"), ("PPO", "dummy")]
+    assert rows == [
+        ("single env", "SnakeAvoid-v0"),
+        ("vector env", "N=1 T=1"),
+        ("vector env", "N=1 T=2"),
+        ("vector env", "N=4 T=1"),
+        ("vector env", "N=4 T=2"),
+        ("PPO", "native"),
+        ("PPO", "dummy"),
+    ]
     assert all(np.isfinite(r["steps_per_s"]) and r["steps_per_s"] > 0 for r in results)
     assert all(0 < r["env_share"] < 1 for r in results if r["part"] == "PPO")
     env = gym.make("SnakeAvoid-v0")
     dt = env.unwrapped.dt
     env.close()
-    assert results[0]["detail"]["dt"] == dt and results[0]["sim_per_wall"] == pytest.approx(results[0]["steps_per_s"] * dt)
-    assert "| vector env | N=4 T=2 |" in stdout and "paired" in stdout and "median steps" in stdout and "dummy's training steps/s" in stdout
+    assert results[0]["detail"]["dt"] == dt and results[0]["sim_per_wall"] == pytest.approx(
+        results[0]["steps_per_s"] * dt
+    )
+    assert (
+        "| vector env | N=4 T=2 |" in stdout
+        and "paired" in stdout
+        and "median steps" in stdout
+        and "dummy's training steps/s" in stdout
+    )
 
 
 def test_wilson_interval_matches_known_values() -> None:
@@ -152,8 +231,20 @@ def test_wilson_interval_matches_known_values() -> None:
 
 def test_planner_passes_where_the_nominal_gait_collides() -> None:
     # A box near the course line that the nominal gait hits at this phase (first of draw_set("open", 12, 5)).
-    scenario = Scenario.from_dict({"phase": 5.057982542713582, "obstacles": [
-        {"shape": "rect", "x": -0.3265671338005489, "y": 8.423822369209482, "width": 0.500060966061699, "depth": 0.34853763214349076}]})
+    scenario = Scenario.from_dict(
+        {
+            "phase": 5.057982542713582,
+            "obstacles": [
+                {
+                    "shape": "rect",
+                    "x": -0.3265671338005489,
+                    "y": 8.423822369209482,
+                    "width": 0.500060966061699,
+                    "depth": 0.34853763214349076,
+                }
+            ],
+        }
+    )
     env = gym.make("SnakeAvoid-v0")
     assert not run_episode(env, NoSwitch(), scenario).success
     planned = run_episode(env, Planner(PlannerBudget(random=48, refine=16, keep=4)), scenario)
@@ -180,8 +271,20 @@ def test_shipped_policy_acts_in_the_current_env() -> None:
 
 
 def test_main_job_trains_then_prints_the_comparison(tmp_path: Path) -> None:
-    out = run("-m", "train.main", "--total-timesteps", "256", "--demo-episodes", "2", "--episodes", "2",
-              "--out", str(tmp_path / "eval"), "--runs-dir", str(tmp_path / "runs")).stdout
+    out = run(
+        "-m",
+        "train.main",
+        "--total-timesteps",
+        "256",
+        "--demo-episodes",
+        "2",
+        "--episodes",
+        "2",
+        "--out",
+        str(tmp_path / "eval"),
+        "--runs-dir",
+        str(tmp_path / "runs"),
+    ).stdout
     for name in ("ppo:" + str(tmp_path / "runs"), "handtuned", "planner", "no_switch", "95% CI"):
         assert name in out, name
     assert (tmp_path / "eval" / "report.json").exists()

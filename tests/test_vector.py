@@ -19,7 +19,9 @@ from snake_avoid.scenarios import Scenario
 from snake_avoid.vector import SnakeAvoidVectorEnv
 
 
-def single_rollouts(num_envs: int, seed: int, actions: np.ndarray, same_step: bool = False, **kwargs: Any) -> list[list[dict[str, Any]]]:
+def single_rollouts(
+    num_envs: int, seed: int, actions: np.ndarray, same_step: bool = False, **kwargs: Any
+) -> list[list[dict[str, Any]]]:
     """Sub-env i's expected run: a single env reset with seed + i, then reset() without a seed
     after every episode end."""
     out = []
@@ -38,7 +40,9 @@ def vector_rollout(venv: Any, seed: int, actions: np.ndarray) -> list[tuple]:
     return steps
 
 
-def assert_matches_singles(steps: list[tuple], singles: list[list[dict[str, Any]]], same_step: bool = False) -> dict[str, int]:
+def assert_matches_singles(
+    steps: list[tuple], singles: list[list[dict[str, Any]]], same_step: bool = False
+) -> dict[str, int]:
     """Compare a vector run with the single envs' runs step by step; count what happened."""
     counts = {"terminated": 0, "truncated": 0, "autoreset": 0}
     for t, (obs, rewards, terminated, truncated, info) in enumerate(steps):
@@ -81,10 +85,14 @@ def test_make_vec_returns_native_vector_env(make_vec: Callable[..., Any]) -> Non
     [(3, 11, 120, {}), (4, 5, 70, {"max_episode_steps": 15}), (2, 0, 60, {"scenario_family": "corridor", "n": 8})],
     ids=["default", "short-limit", "corridor-n8"],
 )
-def test_vector_equals_single_envs_next_step(make_vec: Callable[..., Any], num_envs: int, seed: int, steps: int, kwargs: dict) -> None:
+def test_vector_equals_single_envs_next_step(
+    make_vec: Callable[..., Any], num_envs: int, seed: int, steps: int, kwargs: dict
+) -> None:
     actions = random_actions(seed + 500, steps, (num_envs, 3))
     venv = make_vec(num_envs, **kwargs)
-    counts = assert_matches_singles(vector_rollout(venv, seed, actions), single_rollouts(num_envs, seed, actions, **kwargs))
+    counts = assert_matches_singles(
+        vector_rollout(venv, seed, actions), single_rollouts(num_envs, seed, actions, **kwargs)
+    )
     # The comparison covered episode ends and the autoreset steps after them.
     assert counts["terminated"] >= num_envs and counts["autoreset"] >= num_envs, counts
     if "max_episode_steps" in kwargs:
@@ -97,7 +105,9 @@ def test_vector_equals_single_envs_same_step(make_vec: Callable[..., Any]) -> No
     venv = make_vec(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=20)
     assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     steps = vector_rollout(venv, seed, actions)
-    counts = assert_matches_singles(steps, single_rollouts(num_envs, seed, actions, same_step=True, max_episode_steps=20), same_step=True)
+    counts = assert_matches_singles(
+        steps, single_rollouts(num_envs, seed, actions, same_step=True, max_episode_steps=20), same_step=True
+    )
     assert counts["terminated"] + counts["truncated"] >= num_envs and counts["autoreset"] == 0, counts
     # final_obs appears exactly in the steps where some sub-env ended.
     for obs, rewards, terminated, truncated, info in steps[1:]:
@@ -225,8 +235,12 @@ def test_core_generators_continue_numpy_streams() -> None:
     from snake_avoid.scenarios import sample
     from snake_avoid.vector import pcg64_state
 
-    venv = SnakeAvoidVectorEnv(num_envs=3, scenario_family=["mixed", "slalom", "corridor"],
-                               autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=3)
+    venv = SnakeAvoidVectorEnv(
+        num_envs=3,
+        scenario_family=["mixed", "slalom", "corridor"],
+        autoreset_mode=AutoresetMode.SAME_STEP,
+        max_episode_steps=3,
+    )
     parities = set()
     # Odd and even numbers of draws: a mixed draw takes one 32-bit half, so after an even number
     # the generator holds a used-up half, whose value numpy keeps.
@@ -350,7 +364,12 @@ def test_sb3_adapter_infos() -> None:
             assert term.shape == (OBS_DIM,) and term.dtype == np.float32 and venv.observation_space.contains(term)
             assert not np.array_equal(term, obs[i])  # obs is already the next episode's first
             assert isinstance(info["TimeLimit.truncated"], bool)
-            assert info["TimeLimit.truncated"] == (info["episode"]["l"] == 25 and not info["is_success"] and not info["contact"] and not info["numerical_failure"])
+            assert info["TimeLimit.truncated"] == (
+                info["episode"]["l"] == 25
+                and not info["is_success"]
+                and not info["contact"]
+                and not info["numerical_failure"]
+            )
             assert info["episode"]["l"] == lengths[i]
             assert info["episode"]["r"] == pytest.approx(returns[i], abs=1e-3)
             finished.append(info)
@@ -385,8 +404,17 @@ def test_sb3_adapter_matches_dummy_vec_env_over_single_envs() -> None:
                 assert_identical(info["terminal_observation"], expected["terminal_observation"])
                 assert info["TimeLimit.truncated"] is expected["TimeLimit.truncated"]
                 assert info["episode"]["l"] == expected["episode"]["l"]
-                assert info["episode"]["r"] == pytest.approx(expected["episode"]["r"], abs=1e-4)  # VecMonitor sums float32
-                shared |= {"switches", "energy", "numerical_failure", "terminal_observation", "TimeLimit.truncated", "episode"}
+                assert info["episode"]["r"] == pytest.approx(
+                    expected["episode"]["r"], abs=1e-4
+                )  # VecMonitor sums float32
+                shared |= {
+                    "switches",
+                    "energy",
+                    "numerical_failure",
+                    "terminal_observation",
+                    "TimeLimit.truncated",
+                    "episode",
+                }
                 ended += 1
             assert set(info) == shared
             assert all(info[k] == expected[k] for k in shared - {"terminal_observation", "episode"})

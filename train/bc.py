@@ -52,8 +52,9 @@ def action_targets(actions: np.ndarray, balance: float) -> tuple[np.ndarray, np.
     return targets, weights
 
 
-def clone(model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0,
-          relabelled: Demonstrations | None = None) -> dict[str, float]:
+def clone(
+    model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0, relabelled: Demonstrations | None = None
+) -> dict[str, float]:
     """Fit `model` (PPO on a VecNormalize env) to `demos`, and to DAgger's `relabelled` states
     if given (their actions only: their returns are the learner's, not the expert's); returns
     the final losses. The fit starts from the model's current weights."""
@@ -76,8 +77,10 @@ def clone(model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0,
     targets, weights = action_targets(actions, config.balance)
     policy = model.policy
     policy.set_training_mode(True)
-    tensors = [torch.as_tensor(a, device=policy.device)
-               for a in (obs_np.astype(np.float32), targets, weights, returns_np, has_return)]
+    tensors = [
+        torch.as_tensor(a, device=policy.device)
+        for a in (obs_np.astype(np.float32), targets, weights, returns_np, has_return)
+    ]
     optimizer = torch.optim.Adam(policy.parameters(), lr=config.learning_rate)
     generator = torch.Generator().manual_seed(seed)
     n = len(obs_np)
@@ -99,5 +102,8 @@ def clone(model: Any, demos: Demonstrations, config: CloneConfig, seed: int = 0,
         action_loss, value_loss, mean = losses(*tensors)
         agreement = ((mean[:, 2] > 0) == (tensors[1][:, 2] > 0)).float().mean()
     policy.set_training_mode(False)
-    return {"action_mse": float(action_loss), "value_mse": float(value_loss),
-            "switch_decision_agreement": float(agreement)}
+    return {
+        "action_mse": float(action_loss),
+        "value_mse": float(value_loss),
+        "switch_decision_agreement": float(agreement),
+    }

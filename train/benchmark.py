@@ -72,13 +72,21 @@ def log(msg: str) -> None:
 def machine() -> dict[str, Any]:
     cpu = platform.processor() or "unknown"
     try:
-        cpu = next(line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                   if line.startswith("model name"))
+        cpu = next(
+            line.split(":", 1)[1].strip()
+            for line in Path("/proc/cpuinfo").read_text().splitlines()
+            if line.startswith("model name")
+        )
     except (OSError, StopIteration):
         pass
-    return {"date": datetime.now().astimezone().isoformat(timespec="seconds"), "platform": platform.platform(),
-            "python": platform.python_version(), "cpu_count": os.cpu_count(), "cpu_model": cpu,
-            "load_average": [round(x, 2) for x in os.getloadavg()]}
+    return {
+        "date": datetime.now().astimezone().isoformat(timespec="seconds"),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "cpu_count": os.cpu_count(),
+        "cpu_model": cpu,
+        "load_average": [round(x, 2) for x in os.getloadavg()],
+    }
 
 
 def interleave(runs: dict[K, Callable[[], float]], repeats: int) -> dict[K, list[float]]:
@@ -167,8 +175,10 @@ def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_u
     for venv in venvs.values():
         venv.action_space.seed(seed)
         venv.reset(seed=seed)
-    log(f"vector env: N = {sizes}, T = {THREADS}, {repeats} rounds of every (N, T), "
-        f"{[vector_steps[n] for n in sizes]} vector steps each")
+    log(
+        f"vector env: N = {sizes}, T = {THREADS}, {repeats} rounds of every (N, T), "
+        f"{[vector_steps[n] for n in sizes]} vector steps each"
+    )
     # Round by round over every configuration, so that each N's repeats spread over the whole
     # section and a spell of a slow core (seconds on this VM) touches few of them.
     rates = interleave({(n, t): vector_run(venv, vector_steps[n]) for (n, t), venv in venvs.items()}, repeats)
@@ -185,10 +195,13 @@ def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_u
                 # much it moved), and the ratio of median step times, steps alternating.
                 ratios = [r / b for r, b in zip(rates[n, t], rates[n, slow])]
                 detail["paired_speedup"] = paired = statistics.median(ratios)
-                detail["stepwise_speedup"] = stepwise = stepwise_speedup(venvs[n, slow], venvs[n, t],
-                                                                         repeats * vector_steps[n])
-                notes.append(f"{t} / {slow} threads: {rate / base:.2f}x (paired {paired:.2f}x, rounds "
-                             f"{min(ratios):.2f}-{max(ratios):.2f}x; median steps {stepwise:.2f}x)")
+                detail["stepwise_speedup"] = stepwise = stepwise_speedup(
+                    venvs[n, slow], venvs[n, t], repeats * vector_steps[n]
+                )
+                notes.append(
+                    f"{t} / {slow} threads: {rate / base:.2f}x (paired {paired:.2f}x, rounds "
+                    f"{min(ratios):.2f}-{max(ratios):.2f}x; median steps {stepwise:.2f}x)"
+                )
             if n == max(sizes):
                 notes.append(f"per-env cost = {1e6 / rate / single_us:.2f}x single env step")
             rows.append(Row("vector env", f"N={n} T={t}", rate, 1e6 / rate, compare="; ".join(notes), detail=detail))
@@ -222,8 +235,16 @@ def bench_ppo(kinds: list[str], timesteps: int, seed: int) -> list[Row]:
         total = time.perf_counter() - start
         timer.close()
         rate = model.num_timesteps / total
-        rows.append(Row("PPO", kind, rate, 1e6 / rate, env_share=timer.seconds / total,
-                        detail={"timesteps": model.num_timesteps, "wall_s": total, "env_s": timer.seconds}))
+        rows.append(
+            Row(
+                "PPO",
+                kind,
+                rate,
+                1e6 / rate,
+                env_share=timer.seconds / total,
+                detail={"timesteps": model.num_timesteps, "wall_s": total, "env_s": timer.seconds},
+            )
+        )
     dummy = next((r for r in rows if r.config == "dummy"), None)
     for r in rows:
         if dummy is not None and r is not dummy:
@@ -235,11 +256,16 @@ def table(rows: list[Row]) -> str:
     def fmt(x: float | None, spec: str) -> str:
         return "" if x is None else format(x, spec)
 
-    lines = ["| part | config | steps/s | us/step | sim s / wall s | env share | comparison |",
-             "|---|---|---:|---:|---:|---:|---|"]
-    lines += [f"| {r.part} | {r.config} | {r.steps_per_s:,.0f} | {r.us_per_step:,.1f} | {fmt(r.sim_per_wall, ',.1f')} "
-              f"| {fmt(r.env_share, '.0%')} "
-              f"| {r.compare} |" for r in rows]
+    lines = [
+        "| part | config | steps/s | us/step | sim s / wall s | env share | comparison |",
+        "|---|---|---:|---:|---:|---:|---|",
+    ]
+    lines += [
+        f"| {r.part} | {r.config} | {r.steps_per_s:,.0f} | {r.us_per_step:,.1f} | {fmt(r.sim_per_wall, ',.1f')} "
+        f"| {fmt(r.env_share, '.0%')} "
+        f"| {r.compare} |"
+        for r in rows
+    ]
     return "\n".join(lines)
 
 
@@ -247,11 +273,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--steps", type=int, help="env steps per repeat (default 2000; --quick 100)")
     p.add_argument("--repeats", type=int, help="repeats; the table shows the median (default 5; --quick 2)")
-    p.add_argument("--ppo-steps", type=int, help="PPO timesteps per VecEnv (default 3 rollouts: 3 n_envs n_steps; --quick 1)")
-    p.add_argument("--vec-envs", type=int, nargs="+", default=[1, 8, 16, 64], help="num_envs of the vector env (default 1 8 16 64)")
+    p.add_argument(
+        "--ppo-steps", type=int, help="PPO timesteps per VecEnv (default 3 rollouts: 3 n_envs n_steps; --quick 1)"
+    )
+    p.add_argument(
+        "--vec-envs", type=int, nargs="+", default=[1, 8, 16, 64], help="num_envs of the vector env (default 1 8 16 64)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of envs, action spaces and PPO (default 0)")
-    p.add_argument("--out", type=Path, default=Path("bench_out/benchmark.json"), help="JSON output (default bench_out/benchmark.json)")
-    p.add_argument("--quick", action="store_true", help="smoke run: few steps and repeats, one rollout, no SubprocVecEnv")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("bench_out/benchmark.json"),
+        help="JSON output (default bench_out/benchmark.json)",
+    )
+    p.add_argument(
+        "--quick", action="store_true", help="smoke run: few steps and repeats, one rollout, no SubprocVecEnv"
+    )
     args = p.parse_args(argv)
     args.steps = args.steps or (100 if args.quick else 2000)
     args.repeats = args.repeats or (2 if args.quick else 5)
@@ -264,8 +301,10 @@ def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
     info = machine()
     print(f"# SnakeAvoid benchmark, {info['date']}\n")
-    print(f"{info['platform']}, Python {info['python']}, {info['cpu_count']} CPUs ({info['cpu_model']}), "
-          f"load average {' '.join(map(str, info['load_average']))}\n")
+    print(
+        f"{info['platform']}, Python {info['python']}, {info['cpu_count']} CPUs ({info['cpu_model']}), "
+        f"load average {' '.join(map(str, info['load_average']))}\n"
+    )
     _, params = ppo_setup(args.seed)
     rollout = int(params["n_envs"]) * int(params["n_steps"])
     ppo_steps = args.ppo_steps or (1 if args.quick else 3) * rollout
@@ -280,8 +319,12 @@ def main(argv: list[str] | None = None) -> None:
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
     settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
-    args.out.write_text(json.dumps({"machine": info, "settings": {**settings, "ppo_steps": ppo_steps},
-                                    "results": [asdict(r) for r in rows]}, indent=2))
+    args.out.write_text(
+        json.dumps(
+            {"machine": info, "settings": {**settings, "ppo_steps": ppo_steps}, "results": [asdict(r) for r in rows]},
+            indent=2,
+        )
+    )
     print(f"\nwrote {args.out}")
 
 

@@ -24,9 +24,24 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="evaluation output folder")
     p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="folder of the training run folder")
     args = p.parse_args(argv)
-    run_dir = ppo.train(ppo.parse_args(["--total-timesteps", str(args.total_timesteps), "--exp-name", "main",
-                                        "--eval-freq", str(max(args.total_timesteps // 4, 1)), "--eval-episodes", "32",
-                                        "--runs-dir", str(args.runs_dir), "--overrides", f"pretrain.episodes={args.demo_episodes}"]))
+    run_dir = ppo.train(
+        ppo.parse_args(
+            [
+                "--total-timesteps",
+                str(args.total_timesteps),
+                "--exp-name",
+                "main",
+                "--eval-freq",
+                str(max(args.total_timesteps // 4, 1)),
+                "--eval-episodes",
+                "32",
+                "--runs-dir",
+                str(args.runs_dir),
+                "--overrides",
+                f"pretrain.episodes={args.demo_episodes}",
+            ]
+        )
+    )
     scenarios = draw_set("mixed", args.episodes, DEFAULT_SEED)
     report = evaluate([f"ppo:{run_dir}", "ppo", "handtuned", "planner", "no_switch"], scenarios, args.out)
     print(table(report))

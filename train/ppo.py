@@ -131,8 +131,9 @@ def env_kwargs_of(params: dict[str, Any]) -> dict[str, Any]:
     return dict(params.get("env_kwargs") or {})
 
 
-def make_vec_env(args: Args, n_envs: int, seed: int, env_kwargs: dict[str, Any],
-                 families: list[str] | None = None) -> Any:
+def make_vec_env(
+    args: Args, n_envs: int, seed: int, env_kwargs: dict[str, Any], families: list[str] | None = None
+) -> Any:
     """The VecEnv of `args.vec_env`; `families` gives each sub-env its scenario family."""
     import gymnasium as gym
     from stable_baselines3.common.monitor import Monitor
@@ -163,12 +164,17 @@ def training_families(weights: dict[str, float] | None, n_envs: int) -> list[str
     if not (np.all(w >= 0) and w.sum() > 0):
         raise SystemExit(f"invalid training_families {weights}: allowed weights >= 0, not all 0")
     edges = np.cumsum(w) / w.sum()
-    return [names[min(int(np.searchsorted(edges, (i + 0.5) / n_envs, side="right")), len(names) - 1)]
-            for i in range(n_envs)]
+    return [
+        names[min(int(np.searchsorted(edges, (i + 0.5) / n_envs, side="right")), len(names) - 1)] for i in range(n_envs)
+    ]
 
 
-def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None = None,
-                wrap: Callable[[Any], Any] = lambda venv: venv) -> Any:
+def build_model(
+    args: Args,
+    params: dict[str, Any],
+    tensorboard_log: str | None = None,
+    wrap: Callable[[Any], Any] = lambda venv: venv,
+) -> Any:
     """PPO on VecNormalize(wrap(the training VecEnv)), as the hyperparameters say."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import Logger
@@ -184,10 +190,19 @@ def build_model(args: Args, params: dict[str, Any], tensorboard_log: str | None 
     policy_kwargs = {"net_arch": p.pop("net_arch"), "log_std_init": p.pop("log_std_init")}
     for key in ("learning_rate", "clip_range"):
         p[key] = schedule(p[key])
-    venv = VecNormalize(wrap(make_vec_env(args, n_envs, args.seed, env_kwargs, families)), norm_obs=norm_obs,
-                        norm_reward=norm_reward)
-    model = PPO("MlpPolicy", venv, seed=args.seed, device=args.device, policy_kwargs=policy_kwargs,
-                tensorboard_log=tensorboard_log, verbose=0, **p)
+    venv = VecNormalize(
+        wrap(make_vec_env(args, n_envs, args.seed, env_kwargs, families)), norm_obs=norm_obs, norm_reward=norm_reward
+    )
+    model = PPO(
+        "MlpPolicy",
+        venv,
+        seed=args.seed,
+        device=args.device,
+        policy_kwargs=policy_kwargs,
+        tensorboard_log=tensorboard_log,
+        verbose=0,
+        **p,
+    )
     if tensorboard_log is None:
         # A logger with no outputs: SB3's default one would make an empty folder
         # <tempdir>/SB3-<time> at every learn().
@@ -203,8 +218,11 @@ def train(args: Args) -> Path:
     params = load_hyperparams(args)
     run_dir = args.runs_dir / f"{args.env_id}__{args.exp_name}__{args.seed}__{int(time.time())}"
     run_dir.mkdir(parents=True, exist_ok=False)
-    config = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
-              "hyperparams": params, "command": " ".join(["python -m train.ppo", *sys.argv[1:]])}
+    config = {
+        "args": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
+        "hyperparams": params,
+        "command": " ".join(["python -m train.ppo", *sys.argv[1:]]),
+    }
     (run_dir / "config.yml").write_text(yaml.safe_dump(config, sort_keys=False))
 
     model = build_model(args, params, tensorboard_log=str(run_dir / "tb"), wrap=EnvTimer)
@@ -219,9 +237,16 @@ def train(args: Args) -> Path:
     if args.eval_freq > 0:
         eval_timer = EnvTimer(make_vec_env(args, min(args.eval_episodes, 16), 10_000, env_kwargs_of(params)))
         eval_env = VecNormalize(VecMonitor(eval_timer), norm_obs=venv.norm_obs, norm_reward=False, training=False)
-        callbacks.append(SyncedEvalCallback(eval_env, n_eval_episodes=args.eval_episodes,
-                                            eval_freq=max(args.eval_freq // model.n_envs, 1), deterministic=True,
-                                            best_model_save_path=str(run_dir / "best"), log_path=str(run_dir)))
+        callbacks.append(
+            SyncedEvalCallback(
+                eval_env,
+                n_eval_episodes=args.eval_episodes,
+                eval_freq=max(args.eval_freq // model.n_envs, 1),
+                deterministic=True,
+                best_model_save_path=str(run_dir / "best"),
+                log_path=str(run_dir),
+            )
+        )
     env_timer.seconds = 0.0
     start = time.perf_counter()
     model.learn(total_timesteps=args.total_timesteps, callback=callbacks, progress_bar=args.progress_bar)
@@ -230,8 +255,12 @@ def train(args: Args) -> Path:
     venv.save(str(run_dir / "vecnormalize.pkl"))
     # Wall time inside the training VecEnv, and inside the periodic evaluation's; env_share is of
     # the whole PPO time, the periodic evaluation included.
-    timing.update(ppo_seconds=elapsed, timesteps=int(model.num_timesteps), env_seconds=env_timer.seconds,
-                  env_share=env_timer.seconds / elapsed)
+    timing.update(
+        ppo_seconds=elapsed,
+        timesteps=int(model.num_timesteps),
+        env_seconds=env_timer.seconds,
+        env_share=env_timer.seconds / elapsed,
+    )
     if args.eval_freq > 0:
         timing["eval_env_seconds"] = eval_timer.seconds
     timing["wall_seconds"] = timing.get("pretrain_seconds", 0.0) + elapsed
@@ -261,25 +290,38 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     if args.demos is not None:
         demos = Demonstrations.load(args.demos)
     else:
-        demos = collect(Planner(), training_scenarios(args, params, episodes, seed), env_kwargs_of(params),
-                        perturb=perturb, seed=seed)
+        demos = collect(
+            Planner(),
+            training_scenarios(args, params, episodes, seed),
+            env_kwargs_of(params),
+            perturb=perturb,
+            seed=seed,
+        )
         demos.save(run_dir / "demos.npz")
     kept = demos.successful()
     losses = bc.clone(model, kept, config, seed=args.seed)
-    record: dict[str, Any] = {"demonstrated_episodes": len(demos.success), "successful_episodes": len(kept.success),
-                              "cloned_steps": len(kept), **losses}
+    record: dict[str, Any] = {
+        "demonstrated_episodes": len(demos.success),
+        "successful_episodes": len(kept.success),
+        "cloned_steps": len(kept),
+        **losses,
+    }
     print(f"cloned {len(kept)} steps of {len(kept.success)} successful demonstrations: {losses}", flush=True)
     relabelled: list[Demonstrations] = []
     aggregate = None
     for r in range(int(dagger.get("rounds", 0))):
         scenarios = training_scenarios(args, params, int(dagger["episodes"]), int(dagger["seed"]) + 1000 * r)
         learner = PPOPolicy(model, model.get_vec_normalize_env())
-        relabelled.append(collect(learner, scenarios, env_kwargs_of(params), expert=Planner(),
-                                  every=int(dagger["every"])))
+        relabelled.append(
+            collect(learner, scenarios, env_kwargs_of(params), expert=Planner(), every=int(dagger["every"]))
+        )
         aggregate = Demonstrations.concatenate(relabelled)
         losses = bc.clone(model, kept, config, seed=args.seed, relabelled=aggregate)
-        round_record = {"learner_success": float(relabelled[-1].success.mean()), "relabelled_states": len(aggregate),
-                        **losses}
+        round_record = {
+            "learner_success": float(relabelled[-1].success.mean()),
+            "relabelled_states": len(aggregate),
+            **losses,
+        }
         record[f"dagger_round_{r + 1}"] = round_record
         print(f"DAgger round {r + 1}: {round_record}", flush=True)
     if aggregate is not None:
@@ -293,7 +335,9 @@ def training_scenarios(args: Args, params: dict[str, Any], episodes: int, seed: 
 
     families = training_families(params.get("training_families"), int(params["n_envs"])) or [args.scenario_family]
     counts = np.bincount(np.arange(episodes) % len(families), minlength=len(families))
-    return [s for i, (family, count) in enumerate(zip(families, counts)) for s in draw_set(family, int(count), seed + i)]
+    return [
+        s for i, (family, count) in enumerate(zip(families, counts)) for s in draw_set(family, int(count), seed + i)
+    ]
 
 
 def _synced_eval_callback() -> type:

@@ -5,8 +5,19 @@ from typing import Any, TypeAlias, final
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["Simulator", "Env", "BatchEnv", "observation_fields", "env_defaults", "sample_scenario", "scenario_ranges",
-           "InvalidParameterError", "InfeasibleSwitchError", "NumericalError", "OBS_DIM"]
+__all__ = [
+    "Simulator",
+    "Env",
+    "BatchEnv",
+    "observation_fields",
+    "env_defaults",
+    "sample_scenario",
+    "scenario_ranges",
+    "InvalidParameterError",
+    "InfeasibleSwitchError",
+    "NumericalError",
+    "OBS_DIM",
+]
 
 OBS_DIM: int
 
@@ -124,7 +135,10 @@ class BatchEnv:
     @property
     def num_envs(self) -> int: ...
     def step(
-        self, actions: npt.NDArray[np.float64], resets: list[_ResetSpec | str | None], active: list[bool],
+        self,
+        actions: npt.NDArray[np.float64],
+        resets: list[_ResetSpec | str | None],
+        active: list[bool],
         observe: bool | list[bool] = True,
     ) -> tuple[
         npt.NDArray[np.float32] | None, npt.NDArray[np.float64], npt.NDArray[np.bool_], dict[str, npt.NDArray[Any]]
@@ -133,24 +147,29 @@ class BatchEnv:
     def source_state(self, i: int) -> _Pcg64State | None: ...
     def drawn_scenario(self, i: int) -> _DrawnTuple | None: ...
     def step_autoreset(
-        self, actions: npt.NDArray[np.float64] | npt.NDArray[np.float32], mode: str, max_episode_steps: int | None = None,
+        self,
+        actions: npt.NDArray[np.float64] | npt.NDArray[np.float32],
+        mode: str,
+        max_episode_steps: int | None = None,
     ) -> tuple[
-        npt.NDArray[np.float32], npt.NDArray[np.float64], npt.NDArray[np.bool_], npt.NDArray[np.bool_],
-        npt.NDArray[np.bool_], npt.NDArray[np.float32] | None, dict[str, npt.NDArray[Any]]
+        npt.NDArray[np.float32],
+        npt.NDArray[np.float64],
+        npt.NDArray[np.bool_],
+        npt.NDArray[np.bool_],
+        npt.NDArray[np.bool_],
+        npt.NDArray[np.float32] | None,
+        dict[str, npt.NDArray[Any]],
     ]: ...
     def step_sb3(
-        self, actions: npt.NDArray[np.float64] | npt.NDArray[np.float32], max_episode_steps: int | None = None,
-    ) -> tuple[
-        npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_], list[dict[str, Any]]
-    ]: ...
+        self,
+        actions: npt.NDArray[np.float64] | npt.NDArray[np.float32],
+        max_episode_steps: int | None = None,
+    ) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.float32], npt.NDArray[np.bool_], list[dict[str, Any]]]: ...
     def tail_y(self) -> npt.NDArray[np.float64]: ...
     def stats(self, i: int) -> dict[str, Any]: ...
     def render(self, i: int, width: int = 480, height: int = 480, view: float = 14.0) -> npt.NDArray[np.uint8]: ...
 
 def observation_fields() -> list[tuple[str, float, float, str]]: ...
-
 def env_defaults() -> dict[str, Any]: ...
-
 def sample_scenario(family: str, bit_generator: np.random.BitGenerator) -> _DrawnTuple: ...
-
 def scenario_ranges() -> dict[str, Any]: ...

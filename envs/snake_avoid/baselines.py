@@ -25,6 +25,8 @@ from snake_avoid import _core
 from snake_avoid.env import SnakeAvoidEnv
 
 NO_SWITCH = np.array([0.0, 0.0, -1.0], dtype=np.float32)
+
+
 def repo_file(relative: str) -> Path:
     """A file of the repository checkout (train/policies/...): looked up in the working directory
     first, then beside the package's source tree (editable installs)."""
@@ -158,7 +160,9 @@ class Planner:
                 params = np.vstack([params, (0, 0, self.budget.max_hold, nominal[0], nominal[1])])
             scores, schedules, ends = self._evaluate(here, params, nominal, finish)
             best = np.argsort(-scores)[: self.budget.keep]
-            refined = np.concatenate([self._perturb(rng, params[b], self.budget.refine // self.budget.keep) for b in best])
+            refined = np.concatenate(
+                [self._perturb(rng, params[b], self.budget.refine // self.budget.keep) for b in best]
+            )
             s2, sch2, end2 = self._evaluate(here, refined, nominal, finish)
             k = int(np.argmax(np.concatenate([scores, s2])))
             chosen = (schedules + sch2)[k][: np.concatenate([ends, end2])[k]]
@@ -170,10 +174,15 @@ class Planner:
     def _random_params(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Rows (wait, fraction, hold, a_w, a_L); row 0 is 'never switch'."""
         b = self.budget
-        p = np.column_stack([
-            rng.integers(0, b.max_wait + 1, count), rng.uniform(0.0, 1.0, count),
-            rng.integers(1, b.max_hold + 1, count), rng.uniform(-1, 1, count), rng.uniform(-1, 1, count),
-        ]).astype(np.float64)
+        p = np.column_stack(
+            [
+                rng.integers(0, b.max_wait + 1, count),
+                rng.uniform(0.0, 1.0, count),
+                rng.integers(1, b.max_hold + 1, count),
+                rng.uniform(-1, 1, count),
+                rng.uniform(-1, 1, count),
+            ]
+        ).astype(np.float64)
         p[0] = (-1, 0, 0, 0, 0)
         return p
 
@@ -196,8 +205,9 @@ class Planner:
             sched[min(t + int(hold), horizon - 1)] = nominal
         return sched
 
-    def _evaluate(self, here: Any, params: np.ndarray, nominal: np.ndarray,
-                  finish: float) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
+    def _evaluate(
+        self, here: Any, params: np.ndarray, nominal: np.ndarray, finish: float
+    ) -> tuple[np.ndarray, list[np.ndarray], np.ndarray]:
         """Score every candidate by simulating it from `here` until the tail passes `finish`."""
         k = len(params)
         horizon = 160

@@ -51,17 +51,21 @@ class Demonstrations:
         """The steps of successful episodes only (episodes renumbered)."""
         keep = self.success[self.episode]
         ids = np.cumsum(self.success) - 1
-        return Demonstrations(self.obs[keep], self.actions[keep], self.rewards[keep], ids[self.episode[keep]],
-                              self.success[self.success])
+        return Demonstrations(
+            self.obs[keep], self.actions[keep], self.rewards[keep], ids[self.episode[keep]], self.success[self.success]
+        )
 
     @staticmethod
     def concatenate(parts: Sequence["Demonstrations"]) -> "Demonstrations":
         """The parts one after another (episodes renumbered)."""
         offsets = np.cumsum([0] + [len(p.success) for p in parts[:-1]])
-        return Demonstrations(np.concatenate([p.obs for p in parts]), np.concatenate([p.actions for p in parts]),
-                              np.concatenate([p.rewards for p in parts]),
-                              np.concatenate([p.episode + o for p, o in zip(parts, offsets)]),
-                              np.concatenate([p.success for p in parts]))
+        return Demonstrations(
+            np.concatenate([p.obs for p in parts]),
+            np.concatenate([p.actions for p in parts]),
+            np.concatenate([p.rewards for p in parts]),
+            np.concatenate([p.episode + o for p, o in zip(parts, offsets)]),
+            np.concatenate([p.success for p in parts]),
+        )
 
     def save(self, path: str | Path) -> None:
         np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in fields(self)})
@@ -72,8 +76,15 @@ class Demonstrations:
             return Demonstrations(**{f.name: data[f.name] for f in fields(Demonstrations)})
 
 
-def collect(policy: Any, scenarios: Sequence[Scenario], env_kwargs: dict[str, Any] | None = None,
-            expert: Any = None, every: int = 1, perturb: float = 0.0, seed: int = 0) -> Demonstrations:
+def collect(
+    policy: Any,
+    scenarios: Sequence[Scenario],
+    env_kwargs: dict[str, Any] | None = None,
+    expert: Any = None,
+    every: int = 1,
+    perturb: float = 0.0,
+    seed: int = 0,
+) -> Demonstrations:
     """Run `policy` (reset(env) / act(obs)) on every scenario and record its steps.
 
     - `perturb` > 0, DART-style noise (Laskey et al., 2017): with that probability per step a
@@ -114,9 +125,13 @@ def collect(policy: Any, scenarios: Sequence[Scenario], env_kwargs: dict[str, An
                 policy.reset(env.unwrapped)
         success.append(bool(info["is_success"]))
     env.close()
-    return Demonstrations(np.array(obs_rows, dtype=np.float32).reshape(-1, env.observation_space.shape[0]),
-                          np.array(action_rows, dtype=np.float32).reshape(-1, 3), np.array(rewards),
-                          np.array(episode, dtype=np.int64), np.array(success, dtype=bool))
+    return Demonstrations(
+        np.array(obs_rows, dtype=np.float32).reshape(-1, env.observation_space.shape[0]),
+        np.array(action_rows, dtype=np.float32).reshape(-1, 3),
+        np.array(rewards),
+        np.array(episode, dtype=np.int64),
+        np.array(success, dtype=bool),
+    )
 
 
 def expert_action(expert: Any, env: Any) -> np.ndarray:

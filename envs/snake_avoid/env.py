@@ -153,7 +153,9 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def __init__(self, scenario_family: str = "mixed", render_mode: str | None = None, **kwargs: Any) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise _core.InvalidParameterError(f"invalid render_mode = {render_mode!r}: allowed {self.metadata['render_modes']} or None")
+            raise _core.InvalidParameterError(
+                f"invalid render_mode = {render_mode!r}: allowed {self.metadata['render_modes']} or None"
+            )
         self._kwargs = dict(kwargs)
         self.scenario_family = check_family(scenario_family)
         self.render_mode = render_mode
@@ -180,12 +182,16 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         """The action that switches to (w, L) after fraction `at` of the interval (None: no switch)."""
         return np.array(self._core.encode_action(w, L, at), dtype=np.float32)
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         options = options or {}
         unknown = set(options) - set(RESET_OPTION_KEYS)
         if unknown:
-            raise _core.InvalidParameterError(f"invalid reset options {sorted(unknown)}: allowed {list(RESET_OPTION_KEYS)}")
+            raise _core.InvalidParameterError(
+                f"invalid reset options {sorted(unknown)}: allowed {list(RESET_OPTION_KEYS)}"
+            )
         if "scenario" in options:
             scenario = Scenario.from_dict(options["scenario"])
         else:

@@ -107,11 +107,17 @@ def run_episode(env: gym.Env, policy: Any, scenario: Scenario, frames: list[np.n
     s = core_env.core.stats()
     progress = max(s["progress"], 1e-9)
     return Episode(
-        success=bool(s["success"]), contact=contact, numerical_failure=bool(s["numerical_failure"]),
-        min_clearance=float(s["min_clearance"]), max_axis_offset=float(s["max_axis_offset"]),
+        success=bool(s["success"]),
+        contact=contact,
+        numerical_failure=bool(s["numerical_failure"]),
+        min_clearance=float(s["min_clearance"]),
+        max_axis_offset=float(s["max_axis_offset"]),
         mean_axis_offset=float(s["axis_offset_integral"] / max(core_env.core.eta, 1e-9)),
-        extra_path=float(s["extra_path"]), energy_per_metre=float(s["energy"] / progress),
-        time_to_pass=float(s["time"]) if s["success"] else None, steps=int(s["steps"]), head_path=head,
+        extra_path=float(s["extra_path"]),
+        energy_per_metre=float(s["energy"] / progress),
+        time_to_pass=float(s["time"]) if s["success"] else None,
+        steps=int(s["steps"]),
+        head_path=head,
     )
 
 
@@ -148,9 +154,16 @@ def summarise(episodes: Sequence[Episode]) -> dict[str, Any]:
 
 #: (header, report key) of the printed table; None is the policy name.
 COLUMNS = [
-    ("policy", None), ("success", "success_rate"), ("95% CI", "success_ci95"), ("contact", "contact_rate"),
-    ("clear[m]", "mean_min_clearance"), ("worst[m]", "worst_min_clearance"), ("axis[m]", "mean_max_axis_offset"),
-    ("xpath[m]", "mean_extra_path"), ("J/m", "energy_per_metre"), ("t_pass", "mean_time_to_pass"),
+    ("policy", None),
+    ("success", "success_rate"),
+    ("95% CI", "success_ci95"),
+    ("contact", "contact_rate"),
+    ("clear[m]", "mean_min_clearance"),
+    ("worst[m]", "worst_min_clearance"),
+    ("axis[m]", "mean_max_axis_offset"),
+    ("xpath[m]", "mean_extra_path"),
+    ("J/m", "energy_per_metre"),
+    ("t_pass", "mean_time_to_pass"),
 ]
 
 
@@ -192,7 +205,11 @@ def plot(out: Path, scenarios: Sequence[Scenario], results: dict[str, list[Episo
     for ax, i in zip(axes[0], shown):
         sc = scenarios[i]
         for o in sc.obstacles:
-            patch = Rectangle((o.x - o.width / 2, o.y - o.depth / 2), o.width, o.depth) if o.shape == "rect" else Circle((o.x, o.y), o.radius)
+            patch = (
+                Rectangle((o.x - o.width / 2, o.y - o.depth / 2), o.width, o.depth)
+                if o.shape == "rect"
+                else Circle((o.x, o.y), o.radius)
+            )
             patch.set_color("dimgray")
             ax.add_patch(patch)
         if sc.corridor_width:
@@ -236,8 +253,9 @@ def evaluate_policy_on(policy: Any, scenarios: Sequence[Scenario]) -> dict[str, 
     return summary
 
 
-def evaluate(policy_specs: Sequence[str], scenarios: Sequence[Scenario], out: Path | None, videos: int = 0,
-             verbose: bool = True) -> dict[str, Any]:
+def evaluate(
+    policy_specs: Sequence[str], scenarios: Sequence[Scenario], out: Path | None, videos: int = 0, verbose: bool = True
+) -> dict[str, Any]:
     env = gym.make("SnakeAvoid-v0")
     results: dict[str, list[Episode]] = {}
     report: dict[str, Any] = {}
@@ -251,15 +269,23 @@ def evaluate(policy_specs: Sequence[str], scenarios: Sequence[Scenario], out: Pa
                 import imageio.v2 as imageio
 
                 (out / "videos").mkdir(parents=True, exist_ok=True)  # type: ignore[union-attr]
-                imageio.mimsave(out / "videos" / f"{spec.replace(':', '_').replace('/', '_')}_{i}.gif", frames, duration=0.05, loop=0)  # type: ignore[operator]
+                imageio.mimsave(
+                    out / "videos" / f"{spec.replace(':', '_').replace('/', '_')}_{i}.gif",
+                    frames,
+                    duration=0.05,
+                    loop=0,
+                )  # type: ignore[operator]
         results[spec] = eps
         report[spec] = summarise(eps)
         if verbose:
             print(f"  {spec}: {report[spec]['success_rate']:.1%} success on {len(eps)} scenarios", flush=True)
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        payload = {"scenarios": len(scenarios), "policies": report,
-                   "episodes": {k: [{**e.__dict__, "head_path": None} for e in v] for k, v in results.items()}}
+        payload = {
+            "scenarios": len(scenarios),
+            "policies": report,
+            "episodes": {k: [{**e.__dict__, "head_path": None} for e in v] for k, v in results.items()},
+        }
         (out / "report.json").write_text(json.dumps(payload, indent=1))
         plot(out, scenarios, results)
     env.close()
@@ -268,10 +294,14 @@ def evaluate(policy_specs: Sequence[str], scenarios: Sequence[Scenario], out: Pa
 
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--policies", nargs="+", default=["ppo", "handtuned", "planner", "no_switch"], help="policies to compare")
+    p.add_argument(
+        "--policies", nargs="+", default=["ppo", "handtuned", "planner", "no_switch"], help="policies to compare"
+    )
     p.add_argument("--family", default="mixed", choices=FAMILIES, help="scenario family of a seeded draw")
     p.add_argument("--episodes", type=int, default=100, help="scenarios in a seeded draw")
-    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of the draw (held out from training and tuning)")
+    p.add_argument(
+        "--seed", type=int, default=DEFAULT_SEED, help="seed of the draw (held out from training and tuning)"
+    )
     p.add_argument("--scenarios", type=Path, default=None, help="JSON file of scenarios (instead of a draw)")
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="folder for report.json, plots and videos")
     p.add_argument("--videos", type=int, default=0, help="record GIFs of the first K episodes of every policy")

@@ -94,7 +94,9 @@ def run(out: Path) -> dict[str, Any]:
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 7), sharey=True)
-    for ax, rule, title in zip(axes, ("naive", "continuous"), ("naive phase (paper Fig. 7)", "eq. 12 phase (paper Fig. 9)")):
+    for ax, rule, title in zip(
+        axes, ("naive", "continuous"), ("naive phase (paper Fig. 7)", "eq. 12 phase (paper Fig. 9)")
+    ):
         deviation, sim, path = switch_run(rule)
         results["switch"][rule] = {"max_head_deviation": deviation, "eta_switch": ETA_SWITCH, "to": list(SWITCH_TO)}
         seg = sim.segments[-1]

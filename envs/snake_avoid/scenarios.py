@@ -145,12 +145,21 @@ class Scenario:
             raise InvalidParameterError("missing scenario key 'obstacles' (a list of obstacle dicts)")
         obstacles = d["obstacles"]
         if not isinstance(obstacles, (list, tuple)) or not 1 <= len(obstacles) <= 64:
-            raise InvalidParameterError(f"invalid scenario.obstacles = {obstacles!r}: allowed a list of 1 to 64 obstacles")
+            raise InvalidParameterError(
+                f"invalid scenario.obstacles = {obstacles!r}: allowed a list of 1 to 64 obstacles"
+            )
         width = d.get("corridor_width")
-        if width is not None and (isinstance(width, bool) or not isinstance(width, (int, float)) or not 0.2 <= width <= 1000):
+        if width is not None and (
+            isinstance(width, bool) or not isinstance(width, (int, float)) or not 0.2 <= width <= 1000
+        ):
             raise InvalidParameterError(f"invalid corridor_width = {width!r}: allowed None or [0.2, 1000] m")
         phase = d.get("phase", 0.0)
-        if isinstance(phase, bool) or not isinstance(phase, (int, float)) or not math.isfinite(phase) or abs(phase) > 1e6:
+        if (
+            isinstance(phase, bool)
+            or not isinstance(phase, (int, float))
+            or not math.isfinite(phase)
+            or abs(phase) > 1e6
+        ):
             raise InvalidParameterError(f"invalid phase = {phase!r}: allowed a finite number in [-1e6, 1e6] rad")
         family = d.get("family", "custom")
         if not isinstance(family, str):
@@ -170,9 +179,15 @@ class Scenario:
         """The scenario of a draw in the core: (family, phase, corridor_width, obstacle tuples of
         `Obstacle.core`)."""
         family, phase, width, obstacles = drawn
-        return Scenario(obstacles=tuple(Obstacle("rect", x, y, width=a, depth=b) if kind == "rect"
-                                        else Obstacle("circle", x, y, radius=a) for kind, x, y, a, b in obstacles),
-                        corridor_width=width, phase=phase, family=family)
+        return Scenario(
+            obstacles=tuple(
+                Obstacle("rect", x, y, width=a, depth=b) if kind == "rect" else Obstacle("circle", x, y, radius=a)
+                for kind, x, y, a, b in obstacles
+            ),
+            corridor_width=width,
+            phase=phase,
+            family=family,
+        )
 
     def finish_line(self, half_width: float) -> float:
         """The y the whole body must pass: the last obstacle's far edge plus the body half-width."""

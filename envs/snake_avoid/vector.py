@@ -77,7 +77,9 @@ class SnakeAvoidVectorEnv(VectorEnv):
         if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 256:
             raise _core.InvalidParameterError(f"invalid num_threads = {threads!r}: allowed [1, 256]")
         if max_episode_steps is not None and not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
-            raise _core.InvalidParameterError(f"invalid max_episode_steps = {max_episode_steps!r}: allowed None or >= 1")
+            raise _core.InvalidParameterError(
+                f"invalid max_episode_steps = {max_episode_steps!r}: allowed None or >= 1"
+            )
         mode = AutoresetMode(autoreset_mode)
         if mode not in AUTORESET_MODES:
             raise _core.InvalidParameterError(f"invalid autoreset_mode = {mode}: allowed NEXT_STEP or SAME_STEP")
@@ -90,7 +92,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
         families = [scenario_family] * num_envs if isinstance(scenario_family, str) else list(scenario_family)
         if len(families) != num_envs:
             raise _core.InvalidParameterError(
-                f"invalid scenario_family: {len(families)} families for num_envs = {num_envs}: allowed one, or one per sub-env")
+                f"invalid scenario_family: {len(families)} families for num_envs = {num_envs}: allowed one, or one per sub-env"
+            )
         self.families = [check_family(f) for f in families]
         self.scenario_family = scenario_family if isinstance(scenario_family, str) else tuple(families)
         self.max_episode_steps = max_episode_steps
@@ -115,10 +118,14 @@ class SnakeAvoidVectorEnv(VectorEnv):
     @property
     def scenarios(self) -> list[Scenario]:
         """The scenario of each sub-env's current episode."""
-        return [self._given[i] if (d := self._core.drawn_scenario(i)) is None else Scenario.from_drawn(d)
-                for i in range(self.num_envs)]
+        return [
+            self._given[i] if (d := self._core.drawn_scenario(i)) is None else Scenario.from_drawn(d)
+            for i in range(self.num_envs)
+        ]
 
-    def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
         if isinstance(seed, int) or seed is None:
             seeds: list[int | None] = [None if seed is None else seed + i for i in range(self.num_envs)]
         else:
@@ -128,7 +135,9 @@ class SnakeAvoidVectorEnv(VectorEnv):
         options = options or {}
         unknown = set(options) - {*RESET_OPTION_KEYS, "reset_mask"}
         if unknown:
-            raise _core.InvalidParameterError(f"invalid reset options {sorted(unknown)}: allowed {[*RESET_OPTION_KEYS, 'reset_mask']}")
+            raise _core.InvalidParameterError(
+                f"invalid reset options {sorted(unknown)}: allowed {[*RESET_OPTION_KEYS, 'reset_mask']}"
+            )
         # Everything is checked before anything changes.
         mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
         if mask.shape != (self.num_envs,):
@@ -137,7 +146,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
         if isinstance(pinned, (list, tuple)) and len(pinned) != self.num_envs:
             raise _core.InvalidParameterError(f"invalid len(scenario) = {len(pinned)}: allowed one, or {self.num_envs}")
         if pinned is not None:
-            pinned = [Scenario.from_dict(pinned[i] if isinstance(pinned, (list, tuple)) else pinned) for i in range(self.num_envs)]
+            pinned = [
+                Scenario.from_dict(pinned[i] if isinstance(pinned, (list, tuple)) else pinned)
+                for i in range(self.num_envs)
+            ]
         restarted = np.flatnonzero(mask).tolist()
         # A pinned episode draws nothing: the generator's next scenario is the next episode's.
         resets: list[Any] = [None] * self.num_envs
@@ -161,7 +173,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
             raise ResetNeeded("SnakeAvoidVectorEnv.step() called before reset()")
         # The core checks the actions' shape and finiteness before it changes anything.
         obs, rewards, terminated, truncated, restarted, final_obs, info = self._core.step_autoreset(
-            core_actions(actions), self._autoreset, self.max_episode_steps)
+            core_actions(actions), self._autoreset, self.max_episode_steps
+        )
         if self._autoreset == "same_step" and restarted.any():
             # The step's info is the final step's for every sub-env: final_info holds the same arrays.
             info["final_info"] = dict(info)
@@ -175,7 +188,9 @@ class SnakeAvoidVectorEnv(VectorEnv):
         also the episode's `switches`, `energy` and `numerical_failure`, and
         `terminal_observation`, `TimeLimit.truncated` and `episode` = {r, l}."""
         if self._autoreset != "same_step":
-            raise _core.InvalidParameterError(f"invalid autoreset_mode = {self.metadata['autoreset_mode']} for step_sb3: allowed SAME_STEP")
+            raise _core.InvalidParameterError(
+                f"invalid autoreset_mode = {self.metadata['autoreset_mode']} for step_sb3: allowed SAME_STEP"
+            )
         if not hasattr(self, "_seeded"):
             raise ResetNeeded("SnakeAvoidVectorEnv.step_sb3() called before reset()")
         return self._core.step_sb3(core_actions(actions), self.max_episode_steps)
