@@ -9,8 +9,9 @@ import subprocess
 import sys
 import tempfile
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import gymnasium as gym
 import pytest
@@ -21,8 +22,9 @@ import pytest
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
 
-import snake_avoid  # noqa: E402,F401  (registers SnakeAvoid-v0)
 from helpers import COLLIDE_SCENARIO, ENDLESS_SCENARIO, PASS_SCENARIO
+
+import snake_avoid  # noqa: E402,F401  (registers SnakeAvoid-v0)
 
 
 @pytest.fixture(autouse=True, scope="session")

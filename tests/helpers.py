@@ -10,8 +10,9 @@ import hashlib
 import os
 import subprocess
 import sys
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,7 @@ SIM_ARRAYS = (
 # ----------------------------------------------------------------------------- hashing
 
 
-def _feed(h: "hashlib._Hash", value: Any) -> None:
+def _feed(h: hashlib._Hash, value: Any) -> None:
     """Feed `value` into `h` exactly: arrays by dtype, shape and bytes, floats by hex."""
     if isinstance(value, np.ndarray):
         h.update(f"nd{value.dtype.str}{value.shape}".encode())
@@ -106,7 +107,7 @@ def assert_identical(a: Any, b: Any, where: str = "") -> None:
             assert_identical(a[k], b[k], f"{where}[{k!r}]")
     elif isinstance(a, (list, tuple)):
         assert isinstance(b, (list, tuple)) and len(a) == len(b), f"{where}: lengths differ"
-        for i, (x, y) in enumerate(zip(a, b)):
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
             assert_identical(x, y, f"{where}[{i}]")
     elif isinstance(a, float) and isinstance(b, float):
         assert a.hex() == b.hex(), f"{where}: {a!r} != {b!r}"

@@ -3,19 +3,21 @@ pickling, pinned scenarios, validation, rendering and the scenario format."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import pickle
 import threading
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import NOMINAL, PASS_SCENARIO, assert_identical, env_rollout, episode_digest, random_actions, run_python
 
 import snake_avoid
-from helpers import NOMINAL, PASS_SCENARIO, assert_identical, env_rollout, episode_digest, random_actions, run_python
 from snake_avoid import InvalidParameterError, _core
 from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.scenarios import FAMILIES, Obstacle, Scenario, draw_set, load, sample, save
@@ -708,7 +710,7 @@ def test_scenario_families_follow_their_ranges() -> None:
     for s in draw_set("slalom", 30, seed=1):
         assert len(s.obstacles) == 3 and s.corridor_width is None
         ys = [o.y for o in s.obstacles]
-        assert 6.0 <= ys[0] <= 8.0 and all(4.5 <= b - a <= 6.5 for a, b in zip(ys, ys[1:]))
+        assert 6.0 <= ys[0] <= 8.0 and all(4.5 <= b - a <= 6.5 for a, b in itertools.pairwise(ys))
     for s in draw_set("open", 30, seed=1):
         (o,) = s.obstacles
         assert 6.0 <= o.y <= 9.0 and -1.4 <= o.x <= 1.4

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import SIM_ARRAYS, assert_identical, run_python, sim_snapshot, simulator_digest, simulator_run
 
 import snake_avoid
-from helpers import SIM_ARRAYS, assert_identical, run_python, sim_snapshot, simulator_digest, simulator_run
 from snake_avoid import InfeasibleSwitchError, InvalidParameterError, NumericalError, Simulator
 
 # ----------------------------------------------------------------------------- exceptions

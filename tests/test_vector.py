@@ -3,19 +3,16 @@ thread count, autoreset modes, validation, and the SB3 adapter (snake_avoid.sb3.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 import pytest
-
-from snake_avoid import OBS_DIM
 from gymnasium.vector import AutoresetMode
-
 from helpers import ENDLESS_SCENARIO, assert_identical, env_rollout, random_actions
-from snake_avoid import InvalidParameterError
-from snake_avoid import _core
-from snake_avoid.scenarios import Scenario
+
+from snake_avoid import OBS_DIM, InvalidParameterError, _core
 from snake_avoid.vector import SnakeAvoidVectorEnv
 
 
@@ -110,7 +107,7 @@ def test_vector_equals_single_envs_same_step(make_vec: Callable[..., Any]) -> No
     )
     assert counts["terminated"] + counts["truncated"] >= num_envs and counts["autoreset"] == 0, counts
     # final_obs appears exactly in the steps where some sub-env ended.
-    for obs, rewards, terminated, truncated, info in steps[1:]:
+    for _obs, _rewards, terminated, truncated, info in steps[1:]:
         assert ("final_obs" in info) == bool(np.any(terminated | truncated))
 
 
@@ -191,7 +188,7 @@ def test_pinned_and_masked_resets_keep_each_sub_envs_draws_in_order(pass_scenari
     singles[1].reset()
     record([False, True])
     for _ in range(3):  # two episodes of 3 steps each, truncated: the restarts of NEXT_STEP
-        for t in range(4):
+        for _step in range(4):
             venv.step(np.zeros((2, 3)))
         for env in singles:
             env.reset()
@@ -398,7 +395,7 @@ def test_sb3_adapter_matches_dummy_vec_env_over_single_envs() -> None:
         assert_identical(obs, expected_obs)
         assert_identical(rewards, expected_rewards)
         assert_identical(dones, expected_dones)
-        for info, expected, done in zip(infos, expected_infos, dones):
+        for info, expected, done in zip(infos, expected_infos, dones, strict=True):
             shared = {"is_success", "contact", "min_clearance"}
             if done:
                 assert_identical(info["terminal_observation"], expected["terminal_observation"])

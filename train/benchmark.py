@@ -36,10 +36,11 @@ import platform
 import statistics
 import sys
 import time
+from collections.abc import Callable, Hashable
 from dataclasses import asdict, dataclass, field
 from datetime import datetime
 from pathlib import Path
-from typing import Any, Callable, Hashable, TypeVar
+from typing import Any, TypeVar
 
 import gymnasium as gym
 
@@ -132,7 +133,7 @@ def stepwise_speedup(slow: gym.vector.VectorEnv, fast: gym.vector.VectorEnv, vec
     actions = [(slow.action_space.sample(), fast.action_space.sample()) for _ in range(vector_steps)]
     times: tuple[list[float], list[float]] = ([], [])
     for pair in actions:
-        for venv, action, ts in zip((slow, fast), pair, times):
+        for venv, action, ts in zip((slow, fast), pair, times, strict=True):
             start = time.perf_counter()
             venv.step(action)
             ts.append(time.perf_counter() - start)
@@ -156,7 +157,7 @@ def bench_single(steps: int, repeats: int, seed: int) -> list[Row]:
     rates = interleave({k: single_run(env, steps) for k, env in envs.items()}, repeats)
     rows = []
     for k, env in envs.items():
-        rate, dt = statistics.median(rates[k]), float(getattr(env.unwrapped, "dt"))
+        rate, dt = statistics.median(rates[k]), float(env.unwrapped.dt)
         rows.append(Row("single env", k, rate, 1e6 / rate, rate * dt, detail={"dt": dt, "repeats": rates[k]}))
         env.close()
     if len(rows) == 2:
@@ -193,7 +194,7 @@ def bench_vector(sizes: list[int], steps: int, repeats: int, seed: int, single_u
                 # Also the median of the ratios within each round, whose two runs follow each
                 # other and so share the machine's speed of the moment (their range shows how
                 # much it moved), and the ratio of median step times, steps alternating.
-                ratios = [r / b for r, b in zip(rates[n, t], rates[n, slow])]
+                ratios = [r / b for r, b in zip(rates[n, t], rates[n, slow], strict=True)]
                 detail["paired_speedup"] = paired = statistics.median(ratios)
                 detail["stepwise_speedup"] = stepwise = stepwise_speedup(
                     venvs[n, slow], venvs[n, t], repeats * vector_steps[n]

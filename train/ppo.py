@@ -12,11 +12,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import itertools
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import yaml
@@ -86,7 +88,7 @@ def field_docs() -> dict[str, str]:
     tree = ast.parse(Path(__file__).read_text())
     cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Args")
     docs: dict[str, str] = {}
-    for prev, node in zip(cls.body, cls.body[1:]):
+    for prev, node in itertools.pairwise(cls.body):
         if isinstance(prev, ast.AnnAssign) and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):
             docs[prev.target.id] = str(node.value.value)  # type: ignore[union-attr]
     return docs
@@ -279,7 +281,6 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     from snake_avoid.baselines import Planner
     from snake_avoid.demonstrations import Demonstrations, collect
     from snake_avoid.evaluation import PPOPolicy
-
     from train import bc
 
     block = dict(params["pretrain"])
@@ -336,7 +337,9 @@ def training_scenarios(args: Args, params: dict[str, Any], episodes: int, seed: 
     families = training_families(params.get("training_families"), int(params["n_envs"])) or [args.scenario_family]
     counts = np.bincount(np.arange(episodes) % len(families), minlength=len(families))
     return [
-        s for i, (family, count) in enumerate(zip(families, counts)) for s in draw_set(family, int(count), seed + i)
+        s
+        for i, (family, count) in enumerate(zip(families, counts, strict=True))
+        for s in draw_set(family, int(count), seed + i)
     ]
 
 

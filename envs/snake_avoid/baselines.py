@@ -72,7 +72,7 @@ class HandTuned:
     name: str = "handtuned"
 
     @staticmethod
-    def tuned(path: Path = HANDTUNED_FILE) -> "HandTuned":
+    def tuned(path: Path = HANDTUNED_FILE) -> HandTuned:
         if path.exists():
             c = json.loads(path.read_text())["constants"]
             return HandTuned(w=c["w"], L=c["L"], trigger=c["trigger"])

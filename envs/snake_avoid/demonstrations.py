@@ -14,13 +14,15 @@ record what an expert would do in the states a learner reaches:
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from snake_avoid._core import OBS_DIM
 from snake_avoid.baselines import NO_SWITCH
 from snake_avoid.scenarios import Scenario
 
@@ -47,7 +49,7 @@ class Demonstrations:
             out[t] = running
         return out
 
-    def successful(self) -> "Demonstrations":
+    def successful(self) -> Demonstrations:
         """The steps of successful episodes only (episodes renumbered)."""
         keep = self.success[self.episode]
         ids = np.cumsum(self.success) - 1
@@ -56,14 +58,14 @@ class Demonstrations:
         )
 
     @staticmethod
-    def concatenate(parts: Sequence["Demonstrations"]) -> "Demonstrations":
+    def concatenate(parts: Sequence[Demonstrations]) -> Demonstrations:
         """The parts one after another (episodes renumbered)."""
         offsets = np.cumsum([0] + [len(p.success) for p in parts[:-1]])
         return Demonstrations(
             np.concatenate([p.obs for p in parts]),
             np.concatenate([p.actions for p in parts]),
             np.concatenate([p.rewards for p in parts]),
-            np.concatenate([p.episode + o for p, o in zip(parts, offsets)]),
+            np.concatenate([p.episode + o for p, o in zip(parts, offsets, strict=True)]),
             np.concatenate([p.success for p in parts]),
         )
 
@@ -71,7 +73,7 @@ class Demonstrations:
         np.savez_compressed(path, **{f.name: getattr(self, f.name) for f in fields(self)})
 
     @staticmethod
-    def load(path: str | Path) -> "Demonstrations":
+    def load(path: str | Path) -> Demonstrations:
         with np.load(path) as data:
             return Demonstrations(**{f.name: data[f.name] for f in fields(Demonstrations)})
 
@@ -126,7 +128,7 @@ def collect(
         success.append(bool(info["is_success"]))
     env.close()
     return Demonstrations(
-        np.array(obs_rows, dtype=np.float32).reshape(-1, env.observation_space.shape[0]),
+        np.array(obs_rows, dtype=np.float32).reshape(-1, OBS_DIM),
         np.array(action_rows, dtype=np.float32).reshape(-1, 3),
         np.array(rewards),
         np.array(episode, dtype=np.int64),

@@ -73,7 +73,7 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     |-----|--------|---------|---------------|------|
     | 0 | post-switch amplitude | w = w_min + (a+1)/2 (w_max - w_min) | [0.35, 1.1] | rad |
     | 1 | post-switch quarter-cycle length | L = L_min + (a+1)/2 (L_max - L_min) | [1.0, 4.0] | m |
-    | 2 | switch timing | a <= 0: no switch; a > 0: switch after a fraction a of the interval's trace length | (0, 1] | 1 |
+    | 2 | switch timing | a <= 0: no switch; a > 0: switch after a fraction a of the step's trace length | (0, 1] | 1 |
 
     A switch to the gait already in force is a no-op. A continuous switch needs the current desired
     angle within the new amplitude (|theta_sw| <= w); otherwise it is **deferred** to the first

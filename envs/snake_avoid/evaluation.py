@@ -16,9 +16,10 @@ import argparse
 import json
 import math
 import pickle
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -41,7 +42,7 @@ class PPOPolicy:
         self.model, self.normalizer, self.name = model, normalizer, name
 
     @staticmethod
-    def load(path: Path, name: str = "ppo") -> "PPOPolicy":
+    def load(path: Path, name: str = "ppo") -> PPOPolicy:
         """From a model.zip with vecnormalize.pkl beside it (or one folder up), or a run folder
         (its best model if there is one)."""
         from stable_baselines3 import PPO
@@ -64,7 +65,7 @@ class PPOPolicy:
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         action, _ = self.model.predict(self.normalizer.normalize_obs(obs[None]), deterministic=True)
-        return action[0]
+        return np.asarray(action[0])
 
 
 def make_policy(spec: str) -> Any:
@@ -202,7 +203,7 @@ def plot(out: Path, scenarios: Sequence[Scenario], results: dict[str, list[Episo
             shown.append(idx)
     shown = shown or [0]
     fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 7), squeeze=False)
-    for ax, i in zip(axes[0], shown):
+    for ax, i in zip(axes[0], shown, strict=True):
         sc = scenarios[i]
         for o in sc.obstacles:
             patch = (
@@ -268,13 +269,10 @@ def evaluate(
             if frames:
                 import imageio.v2 as imageio
 
-                (out / "videos").mkdir(parents=True, exist_ok=True)  # type: ignore[union-attr]
-                imageio.mimsave(
-                    out / "videos" / f"{spec.replace(':', '_').replace('/', '_')}_{i}.gif",
-                    frames,
-                    duration=0.05,
-                    loop=0,
-                )  # type: ignore[operator]
+                assert out is not None
+                (out / "videos").mkdir(parents=True, exist_ok=True)
+                gif = out / "videos" / f"{spec.replace(':', '_').replace('/', '_')}_{i}.gif"
+                imageio.mimsave(gif, frames, duration=0.05, loop=0)  # type: ignore[arg-type]
         results[spec] = eps
         report[spec] = summarise(eps)
         if verbose:

@@ -21,7 +21,8 @@ import numpy as np
 from snake_avoid import Simulator
 
 #: The paper's robot and gait: n = 10 links of 1.0 m, w = pi/4.
-ROBOT = {"n": 10, "l": 0.5}
+#: The paper's robot: 10 links of 2l = 1 m.
+N_LINKS, HALF_LENGTH = 10, 0.5
 W = math.pi / 4
 #: Steady window: seconds simulated before and during the measurement, and the sampling period.
 SETTLE, WINDOW, SAMPLE = 10.0, 20.0, 0.1
@@ -33,7 +34,7 @@ AFTER = 30.0
 
 def steady_gaps(quarter_length: float) -> tuple[np.ndarray, Simulator]:
     """Largest gap of each wheel to the trace over the steady window."""
-    sim = Simulator(**ROBOT, w=W, L=quarter_length)
+    sim = Simulator(n=N_LINKS, l=HALF_LENGTH, w=W, L=quarter_length)
     sim.run(SETTLE)
     worst = np.zeros(sim.n)
     for _ in range(int(round(WINDOW / SAMPLE))):
@@ -44,7 +45,7 @@ def steady_gaps(quarter_length: float) -> tuple[np.ndarray, Simulator]:
 
 def switch_run(rule: str) -> tuple[float, Simulator, np.ndarray]:
     """Max distance of wheel 1 from the post-switch trace, and the head's path."""
-    sim = Simulator(**ROBOT, w=W, L=2.5)
+    sim = Simulator(n=N_LINKS, l=HALF_LENGTH, w=W, L=2.5)
     sim.switch(*SWITCH_TO, at_eta=ETA_SWITCH, rule=rule)
     path = [sim.wheel_positions[0].copy()]
     deviation = 0.0
@@ -78,7 +79,7 @@ def run(out: Path) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"fig6": {}, "switch": {}}
     fig, axes = plt.subplots(1, 3, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1, 1.3]})
-    for ax, cycle in zip(axes[:2], (5, 10)):
+    for ax, cycle in zip(axes[:2], (5, 10), strict=True):
         gaps, sim = steady_gaps(cycle / 4)
         results["fig6"][f"4L={cycle}"] = {"gap_per_link": gaps.tolist(), "w": W, "L": cycle / 4}
         draw_body(ax, sim, f"w = pi/4, 4L = {cycle} m")
@@ -95,7 +96,10 @@ def run(out: Path) -> dict[str, Any]:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 7), sharey=True)
     for ax, rule, title in zip(
-        axes, ("naive", "continuous"), ("naive phase (paper Fig. 7)", "eq. 12 phase (paper Fig. 9)")
+        axes,
+        ("naive", "continuous"),
+        ("naive phase (paper Fig. 7)", "eq. 12 phase (paper Fig. 9)"),
+        strict=True,
     ):
         deviation, sim, path = switch_run(rule)
         results["switch"][rule] = {"max_head_deviation": deviation, "eta_switch": ETA_SWITCH, "to": list(SWITCH_TO)}

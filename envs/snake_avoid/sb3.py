@@ -8,7 +8,8 @@ and `TimeLimit.truncated`; this adapter runs the native env in `AutoresetMode.SA
 
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from gymnasium.vector import AutoresetMode

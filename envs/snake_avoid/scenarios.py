@@ -33,9 +33,10 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal, Sequence
+from typing import Any, Literal
 
 import numpy as np
 
@@ -80,7 +81,7 @@ class Obstacle:
         return {k: getattr(self, k) for k in keys}
 
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> "Obstacle":
+    def from_dict(d: dict[str, Any]) -> Obstacle:
         if not isinstance(d, dict):
             raise InvalidParameterError(f"invalid obstacle = {d!r}: allowed a dict")
         shape = d.get("shape")
@@ -132,7 +133,7 @@ class Scenario:
         }
 
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> "Scenario":
+    def from_dict(d: dict[str, Any]) -> Scenario:
         """Validate and convert a dict (see the module docstring); raises InvalidParameterError."""
         if isinstance(d, Scenario):
             return d
@@ -175,7 +176,7 @@ class Scenario:
         return self.corridor_width, [o.core() for o in self.obstacles], self.phase
 
     @staticmethod
-    def from_drawn(drawn: tuple[str, float, float | None, list[tuple[str, float, float, float, float]]]) -> "Scenario":
+    def from_drawn(drawn: tuple[str, float, float | None, list[tuple[str, float, float, float, float]]]) -> Scenario:
         """The scenario of a draw in the core: (family, phase, corridor_width, obstacle tuples of
         `Obstacle.core`)."""
         family, phase, width, obstacles = drawn

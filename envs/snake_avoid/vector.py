@@ -11,10 +11,10 @@ draws what `snake_avoid.scenarios.sample` draws)."""
 from __future__ import annotations
 
 import os
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from gymnasium import spaces
 from gymnasium.error import ResetNeeded
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -92,7 +92,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
         families = [scenario_family] * num_envs if isinstance(scenario_family, str) else list(scenario_family)
         if len(families) != num_envs:
             raise _core.InvalidParameterError(
-                f"invalid scenario_family: {len(families)} families for num_envs = {num_envs}: allowed one, or one per sub-env"
+                f"invalid scenario_family: {len(families)} families for num_envs = {num_envs}: "
+                "allowed one, or one per sub-env"
             )
         self.families = [check_family(f) for f in families]
         self.scenario_family = scenario_family if isinstance(scenario_family, str) else tuple(families)
@@ -163,6 +164,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
                 self._core.set_source(i, self.families[i], pcg64_state(seeding.np_random(s)[0]))
         self._seeded = True
         obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
+        assert obs is not None  # observe=True: every row observed
         if pinned is not None:
             for i in restarted:
                 self._given[i] = pinned[i]
@@ -172,9 +174,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
         if not hasattr(self, "_seeded"):
             raise ResetNeeded("SnakeAvoidVectorEnv.step() called before reset()")
         # The core checks the actions' shape and finiteness before it changes anything.
-        obs, rewards, terminated, truncated, restarted, final_obs, info = self._core.step_autoreset(
+        obs, rewards, terminated, truncated, restarted, final_obs, columns = self._core.step_autoreset(
             core_actions(actions), self._autoreset, self.max_episode_steps
         )
+        info: dict[str, Any] = columns
         if self._autoreset == "same_step" and restarted.any():
             # The step's info is the final step's for every sub-env: final_info holds the same arrays.
             info["final_info"] = dict(info)
