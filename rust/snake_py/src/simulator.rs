@@ -1,0 +1,221 @@
+//! The `Simulator` class: the controlled robot without Gymnasium, its state and diagnostics as numpy arrays.
+
+use numpy::{IntoPyArray, PyArray1, PyArray2};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator as CoreSim};
+
+use crate::convert::{parse_infeasible, parse_rule, points_array};
+use crate::errors::{invalid, to_py};
+
+/// The controlled snake robot, without Gymnasium: set the gait, request switches, advance, and
+/// read diagnostics as numpy arrays. Units: m, kg, s, rad.
+#[pyclass(module = "snake_avoid._core")]
+pub(crate) struct Simulator {
+    sim: CoreSim,
+}
+
+#[pymethods]
+impl Simulator {
+    #[new]
+    #[pyo3(signature = (*, n=10, l=0.5, m=1.0, c_t=0.1, c_r=0.01, half_width=0.1, alpha=4.0, beta=4.0,
+        vartheta=2.0, xi=1.0, speed=0.5, torque_limit=None, min_singular_value=1e-3, dt=5e-3,
+        w=std::f64::consts::FRAC_PI_4, L=2.5, phase=0.0, head=(0.0, 0.0)))]
+    #[allow(non_snake_case, clippy::too_many_arguments)]
+    fn new(
+        n: i64,
+        l: f64,
+        m: f64,
+        c_t: f64,
+        c_r: f64,
+        half_width: f64,
+        alpha: f64,
+        beta: f64,
+        vartheta: f64,
+        xi: f64,
+        speed: f64,
+        torque_limit: Option<f64>,
+        min_singular_value: f64,
+        dt: f64,
+        w: f64,
+        L: f64,
+        phase: f64,
+        head: (f64, f64),
+    ) -> PyResult<Self> {
+        if !(3..=256).contains(&n) {
+            return Err(invalid("n", n, "[3, 256]"));
+        }
+        let robot = RobotParams { n: n as usize, l, m, c_t, c_r, half_width };
+        let ctrl = ControllerParams { alpha, beta, vartheta, xi, speed, torque_limit, min_singular_value };
+        let gait = Gait::new(w, L).map_err(to_py)?;
+        let sim = CoreSim::new(robot, ctrl, IntegrationParams { dt }, gait, phase, [head.0, head.1]).map_err(to_py)?;
+        Ok(Self { sim })
+    }
+
+    /// Switch to gait (w, L) when eta_1 reaches `at_eta` (default: now). `rule` is "continuous"
+    /// (paper eq. 12, corrected) or "naive" (psi = 0); `infeasible` is "defer" (to the first point
+    /// where |theta_d| <= w) or "raise". Returns the arc length at which the switch fires.
+    #[pyo3(signature = (w, L, at_eta=None, rule="continuous", infeasible="defer"))]
+    #[allow(non_snake_case)]
+    fn switch(&mut self, w: f64, L: f64, at_eta: Option<f64>, rule: &str, infeasible: &str) -> PyResult<f64> {
+        let (rule, infeasible) = (parse_rule(rule)?, parse_infeasible(infeasible)?);
+        let gait = Gait::new(w, L).map_err(to_py)?;
+        let at = at_eta.unwrap_or(self.sim.eta());
+        Ok(self.sim.request_switch(gait, at, rule, infeasible).map_err(to_py)?.eta)
+    }
+
+    /// Drop a pending switch.
+    fn cancel_switch(&mut self) {
+        self.sim.cancel_switch();
+    }
+
+    /// Advance `steps` RK4 steps (GIL released). On NumericalError the state is the last good one.
+    #[pyo3(signature = (steps=1))]
+    fn step(&mut self, py: Python<'_>, steps: i64) -> PyResult<()> {
+        if !(0..=1_000_000_000).contains(&steps) {
+            return Err(invalid("steps", steps, "[0, 1e9]"));
+        }
+        let sim = &mut self.sim;
+        py.detach(|| sim.run_steps(steps as u64)).map_err(to_py)
+    }
+
+    /// Advance by `duration` seconds, rounded to whole steps (GIL released).
+    fn run(&mut self, py: Python<'_>, duration: f64) -> PyResult<()> {
+        let sim = &mut self.sim;
+        py.detach(|| sim.run_for(duration)).map_err(to_py)
+    }
+
+    #[getter]
+    fn n(&self) -> usize {
+        self.sim.robot().n
+    }
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.sim.dt()
+    }
+    #[getter]
+    fn time(&self) -> f64 {
+        self.sim.time()
+    }
+    #[getter]
+    fn eta(&self) -> f64 {
+        self.sim.eta()
+    }
+    /// (v, omega): rolling speed of wheel 1 and the head link's angular rate.
+    #[getter]
+    fn nu<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.nu().to_vec().into_pyarray(py)
+    }
+    /// Absolute link angles theta_i, clockwise from +y, head first.
+    #[getter]
+    fn link_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.theta().to_vec().into_pyarray(py)
+    }
+    /// Relative joint angles phi_i = theta_i - theta_{i+1}.
+    #[getter]
+    fn joint_angles<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.theta().windows(2).map(|t| t[0] - t[1]).collect::<Vec<_>>().into_pyarray(py)
+    }
+    /// Wheel positions P_i (n x 2), head first.
+    #[getter]
+    fn wheel_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        points_array(py, &self.sim.wheel_positions())
+    }
+    /// Joint positions ((n-1) x 2).
+    #[getter]
+    fn joint_positions<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        let pts = self.sim.body_points();
+        points_array(py, &pts[1..pts.len() - 1])
+    }
+    /// Link end points ((n+1) x 2): head tip, joints, tail tip.
+    #[getter]
+    fn body_points<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        points_array(py, &self.sim.body_points())
+    }
+    /// Distance of every wheel to the designed trace (n,), m.
+    #[getter]
+    fn trace_gaps<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.trace_gaps().into_pyarray(py)
+    }
+    /// (work in, |work| in, dissipated work) since the start, J.
+    #[getter]
+    fn work<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        self.sim.work().to_vec().into_pyarray(py)
+    }
+    /// The gait in force: (w, L, psi).
+    #[getter]
+    fn gait(&self) -> (f64, f64, f64) {
+        let g = self.sim.gait();
+        (g.w, g.gait().quarter_length, g.psi)
+    }
+    /// Arc length at which a pending switch fires, or None.
+    #[getter]
+    fn pending_switch(&self) -> Option<f64> {
+        self.sim.pending_switch().map(|p| p.eta)
+    }
+    /// Segments of the designed trace: dicts with eta_start, w, L, psi, x, y (start), axis_x.
+    #[getter]
+    fn segments<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyList>> {
+        let list = PyList::empty(py);
+        for s in self.sim.trace().segments() {
+            let d = PyDict::new(py);
+            d.set_item("eta_start", s.eta_start)?;
+            d.set_item("w", s.gait.w)?;
+            d.set_item("L", s.gait.gait().quarter_length)?;
+            d.set_item("psi", s.gait.psi)?;
+            d.set_item("x", s.start_xy[0])?;
+            d.set_item("y", s.start_xy[1])?;
+            d.set_item("axis_x", s.axis_x)?;
+            list.append(d)?;
+        }
+        Ok(list)
+    }
+
+    /// (theta_d, d theta_d / d eta, d^2 theta_d / d eta^2) of the designed trace at `eta`.
+    fn theta_d(&self, eta: f64) -> PyResult<(f64, f64, f64)> {
+        if !eta.is_finite() {
+            return Err(invalid("eta", eta, "finite"));
+        }
+        Ok(self.sim.trace().angle_derivs(eta))
+    }
+
+    /// Points of the designed trace's world curve between two arc lengths, every `ds` m (k x 2).
+    #[pyo3(signature = (eta_from, eta_to, ds=0.05))]
+    fn trace_curve<'py>(
+        &self,
+        py: Python<'py>,
+        eta_from: f64,
+        eta_to: f64,
+        ds: f64,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        if !(eta_from.is_finite() && eta_to.is_finite() && eta_to > eta_from) {
+            return Err(invalid("eta_to", eta_to, "finite and > eta_from"));
+        }
+        if !(ds >= 1e-4 && (eta_to - eta_from) / ds <= 1e7) {
+            return Err(invalid("ds", ds, "[1e-4, inf) with at most 1e7 points"));
+        }
+        Ok(points_array(py, &self.sim.trace().curve(eta_from, eta_to, ds)))
+    }
+
+    /// Every diagnostic at the current state as a dict of floats and numpy arrays: torques,
+    /// input_power, dissipated_power, kinetic_energy, slip_residual, wheel_speeds, link_rates,
+    /// nudot, f1, f1_rate, f2, f2_rate, sigma_min.
+    fn diagnostics<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = self.sim.diagnostics().map_err(to_py)?;
+        let out = PyDict::new(py);
+        out.set_item("torques", d.torque.into_pyarray(py))?;
+        out.set_item("input_power", d.input_power)?;
+        out.set_item("dissipated_power", d.dissipated_power)?;
+        out.set_item("kinetic_energy", d.kinetic_energy)?;
+        out.set_item("slip_residual", d.slip_residual)?;
+        out.set_item("wheel_speeds", d.wheel_speed.into_pyarray(py))?;
+        out.set_item("link_rates", d.link_rate.into_pyarray(py))?;
+        out.set_item("nudot", d.nudot.to_vec().into_pyarray(py))?;
+        out.set_item("f1", d.control.f1)?;
+        out.set_item("f1_rate", d.control.f1_rate)?;
+        out.set_item("f2", d.control.f2)?;
+        out.set_item("f2_rate", d.control.f2_rate)?;
+        out.set_item("sigma_min", d.control.sigma_min)?;
+        Ok(out)
+    }
+}
