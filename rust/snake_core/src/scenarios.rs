@@ -42,7 +42,7 @@ pub const RANGES: [(&str, (f64, f64)); 8] = [
 ];
 
 /// A scenario family.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Family {
     /// One obstacle in an open field.
     Open,
@@ -52,10 +52,14 @@ pub enum Family {
     Slalom,
     /// One of the three above, chosen uniformly.
     Mixed,
+    /// The scenes users build: 1 to 8 obstacles, with or without corridor walls, with the
+    /// ranges of its parameters (validated when it is made, see [`DenseParams`]).
+    Dense(DenseParams),
 }
 
 impl Family {
-    pub const ALL: [Family; 4] = [Family::Open, Family::Corridor, Family::Slalom, Family::Mixed];
+    /// Every family's name, in the order `from_name` knows them.
+    pub const NAMES: [&'static str; 5] = ["open", "corridor", "slalom", "mixed", "dense"];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -63,15 +67,194 @@ impl Family {
             Family::Corridor => "corridor",
             Family::Slalom => "slalom",
             Family::Mixed => "mixed",
+            Family::Dense(_) => "dense",
         }
     }
 
+    /// The family of this name, with its default parameters.
     pub fn from_name(name: &str) -> SimResult<Self> {
-        Self::ALL.into_iter().find(|f| f.name() == name).ok_or_else(|| SimError::InvalidParam {
-            name: "scenario_family",
-            value: format!("{name:?}"),
-            allowed: "'open', 'corridor', 'slalom' or 'mixed'".into(),
-        })
+        match name {
+            "open" => Ok(Family::Open),
+            "corridor" => Ok(Family::Corridor),
+            "slalom" => Ok(Family::Slalom),
+            "mixed" => Ok(Family::Mixed),
+            "dense" => Ok(Family::Dense(DenseParams::default())),
+            _ => Err(SimError::InvalidParam {
+                name: "scenario_family",
+                value: format!("{name:?}"),
+                allowed: format!("one of {:?}", Self::NAMES),
+            }),
+        }
+    }
+
+    /// The family of this name with parameters `params` (name, values), each checked; only
+    /// `dense` takes parameters.
+    pub fn with_params(name: &str, params: &[(&str, &[f64])]) -> SimResult<Self> {
+        match Self::from_name(name)? {
+            Family::Dense(mut dense) => {
+                for (key, values) in params {
+                    dense.set(key, values)?;
+                }
+                dense.validate()?;
+                Ok(Family::Dense(dense))
+            }
+            family if params.is_empty() => Ok(family),
+            family => Err(SimError::InvalidParam {
+                name: "scenario_kwargs",
+                value: format!("{:?}", params.iter().map(|p| p.0).collect::<Vec<_>>()),
+                allowed: format!("none for the family {:?} (only 'dense' takes parameters)", family.name()),
+            }),
+        }
+    }
+}
+
+/// The parameters of the `dense` family; every range is [lo, hi], m unless stated, drawn
+/// uniformly.
+///
+/// Each scene has `count` obstacles (an integer), the first at y in `first_y`, then spaced
+/// `spacing` apart along the course (centre to centre). With probability
+/// `corridor_probability` it has walls at x = +-W/2, W in `corridor_width`. Each obstacle is a
+/// rectangle with probability `rect_probability` (width across the course in `rect_width`,
+/// depth in `rect_depth`) or else a circle (radius in `circle_radius`). In an open field its
+/// centre x lies in `lateral`. In a corridor it lies inside the walls, and with probability
+/// `wall_probability` it touches one of them (left or right alike); its size is capped so that
+/// a gap of at least `min_gap` stays open beside it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DenseParams {
+    pub count: [f64; 2],
+    pub first_y: [f64; 2],
+    pub spacing: [f64; 2],
+    pub corridor_probability: f64,
+    pub corridor_width: [f64; 2],
+    pub rect_probability: f64,
+    pub rect_width: [f64; 2],
+    pub rect_depth: [f64; 2],
+    pub circle_radius: [f64; 2],
+    pub lateral: [f64; 2],
+    pub wall_probability: f64,
+    pub min_gap: f64,
+}
+
+impl Default for DenseParams {
+    fn default() -> Self {
+        Self {
+            count: [1.0, 8.0],
+            first_y: [6.0, 8.0],
+            spacing: [3.0, 6.5],
+            corridor_probability: 0.5,
+            corridor_width: [2.8, 5.0],
+            rect_probability: 0.6,
+            rect_width: [0.3, 1.6],
+            rect_depth: [0.3, 1.2],
+            circle_radius: [0.15, 0.8],
+            lateral: [-1.4, 1.4],
+            wall_probability: 0.25,
+            min_gap: 1.0,
+        }
+    }
+}
+
+/// How many values a parameter of `DenseParams` takes: 2 (a range) or 1.
+const DENSE_RANGE: usize = 2;
+
+impl DenseParams {
+    /// The parameters' names, each with (smallest, largest) allowed value and whether it is a
+    /// range (two values) or one value.
+    pub const KEYS: [(&'static str, f64, f64, bool); 12] = [
+        ("count", 1.0, 64.0, true),
+        ("first_y", 1.0, 1e3, true),
+        ("spacing", 0.5, 100.0, true),
+        ("corridor_probability", 0.0, 1.0, false),
+        ("corridor_width", 1.0, 100.0, true),
+        ("rect_probability", 0.0, 1.0, false),
+        ("rect_width", 0.01, 20.0, true),
+        ("rect_depth", 0.01, 20.0, true),
+        ("circle_radius", 0.01, 10.0, true),
+        ("lateral", -50.0, 50.0, true),
+        ("wall_probability", 0.0, 1.0, false),
+        ("min_gap", 0.0, 10.0, false),
+    ];
+
+    /// The values of parameter `key` (as `set` takes them).
+    pub fn get(&self, key: &str) -> Option<Vec<f64>> {
+        let pair = |r: [f64; 2]| Some(r.to_vec());
+        match key {
+            "count" => pair(self.count),
+            "first_y" => pair(self.first_y),
+            "spacing" => pair(self.spacing),
+            "corridor_probability" => Some(vec![self.corridor_probability]),
+            "corridor_width" => pair(self.corridor_width),
+            "rect_probability" => Some(vec![self.rect_probability]),
+            "rect_width" => pair(self.rect_width),
+            "rect_depth" => pair(self.rect_depth),
+            "circle_radius" => pair(self.circle_radius),
+            "lateral" => pair(self.lateral),
+            "wall_probability" => Some(vec![self.wall_probability]),
+            "min_gap" => Some(vec![self.min_gap]),
+            _ => None,
+        }
+    }
+
+    /// Set parameter `key` to `values` (a range [lo, hi] or one value), each value checked
+    /// against the parameter's bounds; the whole set is checked by `validate`.
+    pub fn set(&mut self, key: &str, values: &[f64]) -> SimResult<()> {
+        let Some(&(name, lo, hi, is_range)) = Self::KEYS.iter().find(|k| k.0 == key) else {
+            return Err(SimError::InvalidParam {
+                name: "scenario_kwargs",
+                value: format!("{key:?}"),
+                allowed: format!("the dense family's parameters {:?}", Self::KEYS.map(|k| k.0)),
+            });
+        };
+        let expected = if is_range { DENSE_RANGE } else { 1 };
+        let in_bounds = values.iter().all(|v| v.is_finite() && (lo..=hi).contains(v));
+        let ordered = !is_range || values.len() != DENSE_RANGE || values[0] <= values[1];
+        if values.len() != expected || !in_bounds || !ordered {
+            let shape =
+                if is_range { format!("[lo, hi] with {lo} <= lo <= hi <= {hi}") } else { format!("[{lo}, {hi}]") };
+            return Err(SimError::InvalidParam { name, value: format!("{values:?}"), allowed: shape });
+        }
+        let pair = [values[0], values[values.len() - 1]];
+        match key {
+            "count" => self.count = pair,
+            "first_y" => self.first_y = pair,
+            "spacing" => self.spacing = pair,
+            "corridor_probability" => self.corridor_probability = values[0],
+            "corridor_width" => self.corridor_width = pair,
+            "rect_probability" => self.rect_probability = values[0],
+            "rect_width" => self.rect_width = pair,
+            "rect_depth" => self.rect_depth = pair,
+            "circle_radius" => self.circle_radius = pair,
+            "lateral" => self.lateral = pair,
+            "wall_probability" => self.wall_probability = values[0],
+            _ => self.min_gap = values[0],
+        }
+        Ok(())
+    }
+
+    /// Check every parameter, and that the scenes drawn are valid scenarios: whole counts, and a
+    /// corridor wide enough for the gap `min_gap` beside the smallest obstacle.
+    pub fn validate(&self) -> SimResult<()> {
+        for (key, ..) in Self::KEYS {
+            let values = self.get(key).expect("every key has values");
+            let mut copy = *self;
+            copy.set(key, &values)?;
+        }
+        if self.count.iter().any(|c| c.fract() != 0.0) {
+            return Err(SimError::InvalidParam {
+                name: "count",
+                value: format!("{:?}", self.count),
+                allowed: "whole numbers of obstacles in [1, 64]".into(),
+            });
+        }
+        let smallest = self.rect_width[0].min(2.0 * self.circle_radius[0]);
+        if self.corridor_probability > 0.0 && self.corridor_width[0] < smallest + self.min_gap {
+            return Err(SimError::InvalidParam {
+                name: "corridor_width",
+                value: format!("{:?}", self.corridor_width),
+                allowed: format!("at least the smallest obstacle plus min_gap = {}", smallest + self.min_gap),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -197,6 +380,9 @@ pub fn sample_into(family: Family, draws: &mut impl RawDraws, out: &mut DrawnSce
         Family::Mixed => [Family::Open, Family::Corridor, Family::Slalom][draws.integer_below(3) as usize],
         f => f,
     };
+    if let Family::Dense(params) = family {
+        return sample_dense(&params, draws, out);
+    }
     out.family = family;
     out.phase = draws.uniform((0.0, 2.0 * PI));
     out.obstacles.clear();
@@ -220,6 +406,61 @@ pub fn sample_into(family: Family, draws: &mut impl RawDraws, out: &mut DrawnSce
                 y += draws.uniform(SLALOM_SPACING);
             }
         }
+    }
+}
+
+/// A scene of the `dense` family (see [`DenseParams`] for the draws).
+fn sample_dense(p: &DenseParams, draws: &mut impl RawDraws, out: &mut DrawnScenario) {
+    out.family = Family::Dense(*p);
+    out.phase = draws.uniform((0.0, 2.0 * PI));
+    out.obstacles.clear();
+    let range = |r: [f64; 2]| (r[0], r[1]);
+    let count = p.count[0] as u32 + integers_up_to(draws, (p.count[1] - p.count[0]) as u32);
+    out.corridor_width = (draws.next_double() < p.corridor_probability).then(|| draws.uniform(range(p.corridor_width)));
+    let mut y = draws.uniform(range(p.first_y));
+    for _ in 0..count {
+        let is_rect = draws.next_double() < p.rect_probability;
+        let mut shape = if is_rect {
+            Shape::Rect { width: draws.uniform(range(p.rect_width)), depth: draws.uniform(range(p.rect_depth)) }
+        } else {
+            Shape::Circle { radius: draws.uniform(range(p.circle_radius)) }
+        };
+        let x = match out.corridor_width {
+            None => draws.uniform(range(p.lateral)),
+            Some(width) => {
+                // Capped so that a gap of min_gap stays open beside it (validate: it can).
+                let largest_half = 0.5 * (width - p.min_gap);
+                shape = match shape {
+                    Shape::Rect { width, depth } => Shape::Rect { width: width.min(2.0 * largest_half), depth },
+                    Shape::Circle { radius } => Shape::Circle { radius: radius.min(largest_half) },
+                };
+                let half = match shape {
+                    Shape::Rect { width, .. } => 0.5 * width,
+                    Shape::Circle { radius } => radius,
+                };
+                let touches_wall = draws.next_double() < p.wall_probability;
+                let side = if draws.next_double() < 0.5 { -1.0 } else { 1.0 };
+                let inside = 0.5 * width - half;
+                if touches_wall {
+                    side * inside
+                } else {
+                    // Inside the walls, and the gap on the far side from `side` at least min_gap.
+                    let (lo, hi) = (-inside, inside - p.min_gap);
+                    side * draws.uniform((lo, hi.max(lo)))
+                }
+            }
+        };
+        out.obstacles.push(Obstacle { center: [x, y], shape });
+        y += draws.uniform(range(p.spacing));
+    }
+}
+
+/// `Generator.integers(0, k + 1)`: a whole number in [0, k].
+fn integers_up_to(draws: &mut impl RawDraws, k: u32) -> u32 {
+    if k == 0 {
+        0
+    } else {
+        draws.integer_below(k + 1)
     }
 }
 
@@ -300,5 +541,63 @@ mod tests {
             assert!(o.center[0].abs() + o.half_extents()[0] <= half + 1e-12, "{s:?}");
             s.scenario();
         }
+    }
+
+    /// Every dense scene is a valid scenario within the documented ranges: 1-8 obstacles spaced
+    /// 3-6.5 m apart, inside the walls with a gap of min_gap beside each, some touching a wall.
+    #[test]
+    fn dense_scenes_keep_their_ranges() {
+        let p = DenseParams::default();
+        let mut rng = Pcg64::from_numpy_state(12345, 2 * 12345 + 1, false, 0);
+        let (mut counts, mut corridors, mut touching) = ([0usize; 9], 0, 0);
+        for _ in 0..4000 {
+            let s = sample(Family::Dense(p), &mut rng);
+            s.scenario();
+            counts[s.obstacles.len()] += 1;
+            for pair in s.obstacles.windows(2) {
+                let gap = pair[1].center[1] - pair[0].center[1];
+                assert!((3.0..=6.5).contains(&gap), "{s:?}");
+            }
+            for o in &s.obstacles {
+                let [hw, hd] = o.half_extents();
+                assert!(hw <= 0.8 + 1e-12 && hd <= 0.8 + 1e-12, "widths up to 1.6 m: {o:?}");
+                if let Some(w) = s.corridor_width {
+                    let (left, right) = (o.center[0] - hw + 0.5 * w, 0.5 * w - o.center[0] - hw);
+                    assert!(left >= -1e-12 && right >= -1e-12, "inside the walls: {s:?}");
+                    assert!(left.max(right) >= p.min_gap - 1e-12, "a gap of min_gap beside it: {s:?}");
+                    touching += (left.min(right) < 1e-12) as usize;
+                } else {
+                    assert!(o.center[0].abs() <= 1.4, "{o:?}");
+                }
+            }
+            corridors += s.corridor_width.is_some() as usize;
+            assert!(s.corridor_width.is_none_or(|w| (2.8..=5.0).contains(&w)));
+        }
+        assert_eq!(counts[0], 0);
+        assert!(counts[1..].iter().all(|&c| c > 350), "each count 1-8 drawn about 500 times: {counts:?}");
+        assert!((1800..2200).contains(&corridors), "{corridors}");
+        assert!(touching > 1000, "{touching} obstacles touching a wall");
+    }
+
+    /// The dense family's parameters are checked by name, with their allowed values.
+    #[test]
+    fn dense_parameters_are_checked_by_name() {
+        let err = |name: &str, params: &[(&str, &[f64])]| match Family::with_params(name, params) {
+            Err(SimError::InvalidParam { name, allowed, .. }) => format!("{name}: {allowed}"),
+            other => panic!("{other:?}"),
+        };
+        assert!(err("dense", &[("spacing", &[4.0, 3.0])]).starts_with("spacing: [lo, hi]"));
+        assert!(err("dense", &[("count", &[0.0, 3.0])]).starts_with("count:"));
+        assert!(err("dense", &[("count", &[1.5, 3.0])]).starts_with("count: whole"));
+        assert!(err("dense", &[("wall_probability", &[0.2, 0.3])]).starts_with("wall_probability: [0, 1]"));
+        assert!(err("dense", &[("colour", &[1.0])]).starts_with("scenario_kwargs"));
+        assert!(err("dense", &[("corridor_width", &[1.0, 1.2])]).starts_with("corridor_width: at least"));
+        assert!(err("mixed", &[("count", &[1.0, 2.0])]).starts_with("scenario_kwargs"));
+        assert!(err("dens", &[]).starts_with("scenario_family"));
+        let four = Family::with_params("dense", &[("count", &[4.0, 4.0]), ("corridor_probability", &[0.0])]);
+        let Ok(Family::Dense(p)) = four else { panic!("{four:?}") };
+        assert_eq!((p.count, p.corridor_probability, p.spacing), ([4.0, 4.0], 0.0, [3.0, 6.5]));
+        let mut rng = Pcg64::from_numpy_state(1, 3, false, 0);
+        assert!((0..50).all(|_| sample(Family::Dense(p), &mut rng).obstacles.len() == 4));
     }
 }
