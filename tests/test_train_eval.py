@@ -3,7 +3,13 @@
 
 from __future__ import annotations
 
+import ast
+import dataclasses
+import importlib
+import inspect
+import itertools
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -20,8 +26,8 @@ from snake_avoid.scenarios import Scenario, draw_set, save
 REPO = Path(__file__).resolve().parents[1]
 
 
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    result = subprocess.run([sys.executable, *args], cwd=REPO, capture_output=True, text=True, timeout=600)
+def run(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    result = subprocess.run([sys.executable, *args], cwd=REPO, capture_output=True, text=True, timeout=600, env=env)
     assert result.returncode == 0, result.stderr[-3000:]
     return result
 
@@ -99,11 +105,78 @@ def test_training_without_tensorboard_leaves_no_log_folder(tmp_path: Path, monke
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")] == []
 
 
-def test_training_help_documents_every_argument() -> None:
-    out = run("-m", "train.ppo", "--help").stdout
-    for flag in ("--total-timesteps", "--vec-env", "--torch-threads", "--eval-freq", "--overrides"):
-        assert flag in out
-    assert "Torch threads" in out
+CLI_SCRIPTS = ("train.ppo", "train.main", "train.tune_handtuned", "train.benchmark")
+
+
+def field_docstrings(module: str) -> dict[str, str]:
+    """The docstring under each field of `module`'s Args dataclass, read from its source."""
+    tree = ast.parse(inspect.getsource(importlib.import_module(module)))
+    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Args")
+    return {
+        prev.target.id: node.value.value
+        for prev, node in itertools.pairwise(cls.body)
+        if isinstance(prev, ast.AnnAssign) and isinstance(prev.target, ast.Name)
+        if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)
+    }
+
+
+def plain_text(help_text: str) -> str:
+    """`--help`'s text without the boxes around it, every run of white space one space."""
+    return " ".join(help_text.translate({ord(c): " " for c in "│╭╮╰╯─"}).split())
+
+
+@pytest.mark.parametrize("module", CLI_SCRIPTS)
+def test_script_help_prints_every_field_and_its_docstring(module: str) -> None:
+    out = plain_text(run("-m", module, "--help", env={**os.environ, "COLUMNS": "200"}).stdout)
+    docs = field_docstrings(module)
+    assert docs.keys() == {f.name for f in dataclasses.fields(importlib.import_module(module).Args)}
+    for name, doc in docs.items():
+        assert "--" + name.replace("_", "-") in out, name
+        assert " ".join(doc.split()) in out, name
+    assert f"usage: python -m {module}" in out
+
+
+@pytest.mark.parametrize("module", CLI_SCRIPTS)
+def test_script_refuses_an_unknown_flag_by_name(module: str) -> None:
+    result = subprocess.run(
+        [sys.executable, "-m", module, "--no-such-flag", "1"], cwd=REPO, capture_output=True, text=True, timeout=120
+    )
+    assert result.returncode != 0 and "--no-such-flag" in result.stderr, result.stderr
+
+
+def test_training_flags_parse_as_before() -> None:
+    from train import main, ppo
+
+    assert ppo.parse_args(["--no-progress-bar"]).progress_bar is False
+    assert ppo.parse_args(["--progress-bar"]).progress_bar is True and ppo.parse_args([]).progress_bar is True
+    args = ppo.parse_args(["--n-envs", "2", "--runs-dir", "r", "--demos", "d.npz", "--overrides", "a=1", "b={c: 2}"])
+    assert (args.n_envs, args.runs_dir, args.demos) == (2, Path("r"), Path("d.npz"))
+    assert args.overrides == ["a=1", "b={c: 2}"]
+    assert ppo.parse_args(["--overrides"]).overrides == [] and ppo.parse_args([]).n_envs is None
+    # train.main trains as `python -m train.ppo` with these flags would (the flags it passed before).
+    flags = ["--total-timesteps", "256", "--demo-episodes", "2", "--runs-dir", "rr"]
+    assert main.ppo_args(main.parse_args(flags)) == ppo.parse_args(
+        ["--total-timesteps", "256", "--exp-name", "main", "--eval-freq", "64", "--eval-episodes", "32"]
+        + ["--runs-dir", "rr", "--overrides", "pretrain.episodes=2"]
+    )
+
+
+def test_benchmark_fills_in_its_unset_settings_once() -> None:
+    from train import benchmark, ppo
+
+    params = ppo.load_hyperparams(ppo.Args())
+    rollout = int(params["n_envs"]) * int(params["n_steps"])
+    full, quick = benchmark.parse_args([]), benchmark.parse_args(["--quick"])
+    assert (full.steps, full.repeats, full.ppo_steps, full.vec_envs) == (2000, 5, 3 * rollout, [1, 8, 16, 64])
+    assert (quick.steps, quick.repeats, quick.ppo_steps, quick.quick) == (100, 2, rollout, True)
+    given = benchmark.parse_args(
+        ["--quick", "--steps", "20", "--repeats", "1", "--ppo-steps", "64", "--vec-envs", "1", "4"]
+    )
+    assert (given.steps, given.repeats, given.ppo_steps, given.vec_envs) == (20, 1, 64, [1, 4])
+    for bad in (["--steps", "0"], ["--vec-envs"], ["--vec-envs", "0"]):
+        with pytest.raises(SystemExit) as refused:
+            benchmark.parse_args(bad)
+        assert refused.value.code == 2, bad
 
 
 @pytest.mark.parametrize(

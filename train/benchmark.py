@@ -27,7 +27,6 @@ Actions are drawn before each timed loop, so the timings hold the env (and its w
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import json
 import math
@@ -43,6 +42,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import gymnasium as gym
+import tyro
 
 import snake_avoid  # noqa: F401 - registers SnakeAvoid-v0
 
@@ -270,31 +270,39 @@ def table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
-def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--steps", type=int, help="env steps per repeat (default 2000; --quick 100)")
-    p.add_argument("--repeats", type=int, help="repeats; the table shows the median (default 5; --quick 2)")
-    p.add_argument(
-        "--ppo-steps", type=int, help="PPO timesteps per VecEnv (default 3 rollouts: 3 n_envs n_steps; --quick 1)"
-    )
-    p.add_argument(
-        "--vec-envs", type=int, nargs="+", default=[1, 8, 16, 64], help="num_envs of the vector env (default 1 8 16 64)"
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of envs, action spaces and PPO (default 0)")
-    p.add_argument(
-        "--out",
-        type=Path,
-        default=Path("bench_out/benchmark.json"),
-        help="JSON output (default bench_out/benchmark.json)",
-    )
-    p.add_argument(
-        "--quick", action="store_true", help="smoke run: few steps and repeats, one rollout, no SubprocVecEnv"
-    )
-    args = p.parse_args(argv)
-    args.steps = args.steps or (100 if args.quick else 2000)
-    args.repeats = args.repeats or (2 if args.quick else 5)
-    if min(args.steps, args.repeats, *args.vec_envs) < 1:
-        p.error("--steps, --repeats and --vec-envs must be >= 1")
+@dataclass
+class Args:
+    """The command line; parse_args fills in the settings left unset (None)."""
+
+    steps: int | None = None
+    """Env steps per repeat (unset: 2000; --quick: 100)."""
+    repeats: int | None = None
+    """Repeats; the table shows the median (unset: 5; --quick: 2)."""
+    ppo_steps: int | None = None
+    """PPO timesteps per VecEnv (unset: 3 rollouts, 3 n_envs n_steps; --quick: 1 rollout)."""
+    vec_envs: list[int] = field(default_factory=lambda: [1, 8, 16, 64])
+    """num_envs of the vector env."""
+    seed: int = 0
+    """Seed of envs, action spaces and PPO."""
+    out: Path = Path("bench_out/benchmark.json")
+    """JSON output."""
+    quick: bool = False
+    """Smoke run: few steps and repeats, one rollout, no SubprocVecEnv."""
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """The Args of a command line (default: sys.argv[1:]), with the unset settings filled in."""
+    args = tyro.cli(Args, args=argv, prog="python -m train.benchmark", description=__doc__)
+    if args.steps is None:
+        args.steps = 100 if args.quick else 2000
+    if args.repeats is None:
+        args.repeats = 2 if args.quick else 5
+    if args.ppo_steps is None:
+        _, params = ppo_setup(args.seed)
+        args.ppo_steps = (1 if args.quick else 3) * int(params["n_envs"]) * int(params["n_steps"])
+    if not args.vec_envs or min(args.steps, args.repeats, args.ppo_steps, *args.vec_envs) < 1:
+        print("error: --steps, --repeats, --ppo-steps and --vec-envs must be >= 1", file=sys.stderr)
+        raise SystemExit(2)
     return args
 
 
@@ -306,25 +314,19 @@ def main(argv: list[str] | None = None) -> None:
         f"{info['platform']}, Python {info['python']}, {info['cpu_count']} CPUs ({info['cpu_model']}), "
         f"load average {' '.join(map(str, info['load_average']))}\n"
     )
-    _, params = ppo_setup(args.seed)
-    rollout = int(params["n_envs"]) * int(params["n_steps"])
-    ppo_steps = args.ppo_steps or (1 if args.quick else 3) * rollout
     kinds = [k for k in PPO_VEC_ENVS if not (args.quick and k == "subproc")]
 
     rows = bench_single(args.steps, args.repeats, args.seed)
     rows += bench_vector(args.vec_envs, args.steps, args.repeats, args.seed, single_us=rows[0].us_per_step)
-    rows += bench_ppo(kinds, ppo_steps, args.seed)
+    rows += bench_ppo(kinds, args.ppo_steps, args.seed)
     print(table(rows))
     if args.quick:
         print("\n(--quick: small sizes, SubprocVecEnv skipped; not for quoting)")
 
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    settings = {k: str(v) if isinstance(v, Path) else v for k, v in vars(args).items()}
+    settings = {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}
     args.out.write_text(
-        json.dumps(
-            {"machine": info, "settings": {**settings, "ppo_steps": ppo_steps}, "results": [asdict(r) for r in rows]},
-            indent=2,
-        )
+        json.dumps({"machine": info, "settings": settings, "results": [asdict(r) for r in rows]}, indent=2)
     )
     print(f"\nwrote {args.out}")
 

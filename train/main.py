@@ -8,40 +8,50 @@ scenario set (a held-out seeded draw of the `mixed` family).
 
 from __future__ import annotations
 
-import argparse
+from dataclasses import dataclass
 from pathlib import Path
+
+import tyro
 
 from snake_avoid.evaluation import DEFAULT_SEED, evaluate, table
 from snake_avoid.scenarios import draw_set
 from train import ppo
 
 
-def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--total-timesteps", type=int, default=100_000, help="PPO steps of the quick training")
-    p.add_argument("--demo-episodes", type=int, default=200, help="planner demonstrations cloned before PPO")
-    p.add_argument("--episodes", type=int, default=40, help="evaluation scenarios (mixed family, held-out seed)")
-    p.add_argument("--out", type=Path, default=Path("eval_out"), help="evaluation output folder")
-    p.add_argument("--runs-dir", type=Path, default=Path("runs"), help="folder of the training run folder")
-    args = p.parse_args(argv)
-    run_dir = ppo.train(
-        ppo.parse_args(
-            [
-                "--total-timesteps",
-                str(args.total_timesteps),
-                "--exp-name",
-                "main",
-                "--eval-freq",
-                str(max(args.total_timesteps // 4, 1)),
-                "--eval-episodes",
-                "32",
-                "--runs-dir",
-                str(args.runs_dir),
-                "--overrides",
-                f"pretrain.episodes={args.demo_episodes}",
-            ]
-        )
+@dataclass
+class Args:
+    total_timesteps: int = 100_000
+    """PPO steps of the quick training."""
+    demo_episodes: int = 200
+    """Planner demonstrations cloned before PPO."""
+    episodes: int = 40
+    """Evaluation scenarios (mixed family, held-out seed)."""
+    out: Path = Path("eval_out")
+    """Evaluation output folder."""
+    runs_dir: Path = Path("runs")
+    """Folder of the training run folder."""
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """The Args of a command line (default: sys.argv[1:]); --help prints each field's docstring."""
+    return tyro.cli(Args, args=argv, prog="python -m train.main", description=__doc__)
+
+
+def ppo_args(args: Args) -> ppo.Args:
+    """The training's arguments: `python -m train.ppo` with these flags would run the same."""
+    return ppo.Args(
+        total_timesteps=args.total_timesteps,
+        exp_name="main",
+        eval_freq=max(args.total_timesteps // 4, 1),
+        eval_episodes=32,
+        runs_dir=args.runs_dir,
+        overrides=[f"pretrain.episodes={args.demo_episodes}"],
     )
+
+
+def main(argv: list[str] | None = None) -> None:
+    args = parse_args(argv)
+    run_dir = ppo.train(ppo_args(args))
     scenarios = draw_set("mixed", args.episodes, DEFAULT_SEED)
     report = evaluate([f"ppo:{run_dir}", "ppo", "handtuned", "planner", "no_switch"], scenarios, args.out)
     print(table(report))

@@ -10,9 +10,7 @@ evaluation), TensorBoard logs and evaluations.npz.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import itertools
 import sys
 import time
 from collections.abc import Callable
@@ -21,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tyro
 import yaml
 
 HYPERPARAMS = Path(__file__).with_name("hyperparams.yml")
@@ -59,39 +58,14 @@ class Args:
     device: str = "cpu"
     """Torch device."""
     demos: Path | None = None
-    """Demonstrations (.npz of snake_avoid.demonstrations) to clone before PPO, instead of
-    collecting them with the planner as the hyperparameters' `pretrain` block says."""
+    """Demonstrations (.npz of snake_avoid.demonstrations) to clone, instead of collecting them as `pretrain` says."""
     overrides: list[str] = field(default_factory=list)
     """Hyperparameter overrides as key=value (YAML values), e.g. n_steps=64 or pretrain=null."""
 
 
 def parse_args(argv: list[str] | None = None) -> Args:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    docs = field_docs()
-    for f in dataclasses.fields(Args):
-        flag = "--" + f.name.replace("_", "-")
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        if f.type in ("bool", bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=default, help=docs[f.name])
-        elif f.name == "overrides":
-            parser.add_argument(flag, nargs="*", default=default, help=docs[f.name])
-        else:
-            kind = {"int": int, "str": str, "Path": Path, "int | None": int, "Path | None": Path}[str(f.type)]
-            parser.add_argument(flag, type=kind, default=default, help=f"{docs[f.name]} (default: {default})")
-    return Args(**vars(parser.parse_args(argv)))
-
-
-def field_docs() -> dict[str, str]:
-    """The docstring under each field of Args (read from this file's source)."""
-    import ast
-
-    tree = ast.parse(Path(__file__).read_text())
-    cls = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "Args")
-    docs: dict[str, str] = {}
-    for prev, node in itertools.pairwise(cls.body):
-        if isinstance(prev, ast.AnnAssign) and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):
-            docs[prev.target.id] = str(node.value.value)  # type: ignore[union-attr]
-    return docs
+    """The Args of a command line (default: sys.argv[1:]); --help prints each field's docstring."""
+    return tyro.cli(Args, args=argv, prog="python -m train.ppo", description=__doc__)
 
 
 def load_hyperparams(args: Args) -> dict[str, Any]:

@@ -10,15 +10,17 @@ evaluation seed); ties go to the smaller mean axis offset.
 
 from __future__ import annotations
 
-import argparse
 import itertools
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+
+import tyro
 
 from snake_avoid.baselines import HANDTUNED_FILE, HandTuned
 from snake_avoid.evaluation import evaluate_policy_on
-from snake_avoid.scenarios import FAMILIES, draw_set
+from snake_avoid.scenarios import Family, draw_set
 
 GRID = {
     "w": [0.45, 0.6, 0.75, 0.9, 1.05],
@@ -27,13 +29,25 @@ GRID = {
 }
 
 
+@dataclass
+class Args:
+    family: Family = "mixed"
+    """Scenario family of the tuning draw."""
+    episodes: int = 60
+    """Tuning scenarios: each grid point's success rate is over these."""
+    seed: int = 123
+    """Seed of the tuning draw (not the evaluation seed)."""
+    out: Path = HANDTUNED_FILE
+    """JSON file of the chosen constants (what snake_avoid.baselines.HandTuned loads)."""
+
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """The Args of a command line (default: sys.argv[1:]); --help prints each field's docstring."""
+    return tyro.cli(Args, args=argv, prog="python -m train.tune_handtuned", description=__doc__)
+
+
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--family", default="mixed", choices=FAMILIES)
-    p.add_argument("--episodes", type=int, default=60)
-    p.add_argument("--seed", type=int, default=123, help="seed of the tuning draw (not the evaluation seed)")
-    p.add_argument("--out", type=Path, default=HANDTUNED_FILE)
-    args = p.parse_args(argv)
+    args = parse_args(argv)
     scenarios = draw_set(args.family, args.episodes, args.seed)
     best = None
     for w, L, trigger in itertools.product(*GRID.values()):
