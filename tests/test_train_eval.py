@@ -161,6 +161,16 @@ def test_training_flags_parse_as_before() -> None:
     )
 
 
+def test_tuning_accepts_every_scenario_family() -> None:
+    from snake_avoid.scenarios import FAMILIES
+    from train import tune_handtuned
+
+    assert [tune_handtuned.parse_args(["--family", f]).family for f in FAMILIES] == list(FAMILIES)
+    assert tune_handtuned.parse_args([]).family == "mixed"
+    with pytest.raises(SystemExit):
+        tune_handtuned.parse_args(["--family", "no_such"])
+
+
 def test_benchmark_fills_in_its_unset_settings_once() -> None:
     from train import benchmark, ppo
 
