@@ -1,4 +1,4 @@
-//! The zeroing controller (paper eqs. 5-11, as intended: DESIGN.md sections 3 and 5).
+//! The zeroing controller (paper eqs. 5-11, as intended: docs/model.md §3 and §5).
 //!
 //! Constraints F1 = l (theta_1 - theta_d(eta_1)) and F2 = eta_1 - gamma(t), gamma = V t, are
 //! driven to zero by imposing linear error dynamics on them; the desired accelerations are
@@ -138,7 +138,7 @@ fn plan(
     let f1_rate = l * (omega - dtheta_d * v); // paper eq. 7, first line
     let gamma = ctrl.speed * t;
     let (f2, f2_rate) = (eta_1 - gamma, v - ctrl.speed);
-    // Tracking form of paper eq. 6 (DESIGN.md section 5, misprint 1); gammaddot = 0.
+    // Tracking form of paper eq. 6 (docs/model.md §5, misprint 1); gammaddot = 0.
     let vdot_d = -ctrl.vartheta * f2_rate - ctrl.xi * f2;
     // F1ddot + alpha F1dot + beta F1 = 0 solved for omegadot (eqs. 7-10, misprints 2-3).
     let omegadot_d = dtheta_d * vdot_d + ddtheta_d * v * v - (ctrl.alpha * f1_rate + ctrl.beta * f1) / l;

@@ -1,4 +1,4 @@
-//! Reduced dynamics of the wheeled snake in one O(n) pass (DESIGN.md section 2).
+//! Reduced dynamics of the wheeled snake in one O(n) pass (docs/model.md §2).
 //!
 //! The n no-slip wheel constraints leave two generalized speeds nu = (v, omega): the rolling
 //! speed of wheel 1 and the head link's angular rate. Every wheel speed v_i = a_i . nu and link
@@ -235,7 +235,7 @@ pub(crate) fn evaluate_links<M: MulAdd>(
         }
         b_prev = bb;
     }
-    // Kane's equations, DESIGN.md section 2: M, h, D from the sums.
+    // Kane's equations, docs/model.md §2: M, h, D from the sums.
     let mass01 = m * x01.lo() + j * x01.hi();
     let damping01 = ct * x01.lo() + cr * x01.hi();
     let terms = Terms {

@@ -10,11 +10,11 @@ pub enum SimError {
     #[error("invalid {name} = {value}: allowed {allowed}")]
     InvalidParam { name: &'static str, value: String, allowed: String },
     /// A continuity-preserving switch asked for an amplitude smaller than the current desired
-    /// angle: |theta_sw| > w_b (DESIGN.md section 4), and the request forbids deferring it.
+    /// angle: |theta_sw| > w_b (docs/model.md §4), and the request forbids deferring it.
     #[error("infeasible continuous switch at eta = {eta_sw}: |theta_sw| = {theta_sw_abs} > w_b = {w_b}")]
     InfeasibleSwitch { eta_sw: f64, theta_sw_abs: f64, w_b: f64 },
     /// The input matrix B is (nearly) rank deficient: the body is (nearly) straight and the
-    /// torques needed to move it diverge (DESIGN.md section 2, "Singularity").
+    /// torques needed to move it diverge (docs/model.md §2, "Singularity").
     #[error("near-singular input matrix B at t = {t}: smallest singular value {sigma_min:.3e} < {threshold:.3e}")]
     SingularInput { t: f64, sigma_min: f64, threshold: f64 },
     /// The state became non-finite (diverging integration or a bad input that slipped through).

@@ -6,7 +6,7 @@
 //! SnakeAvoid-v0. Pure Rust: no Python here; the binding crate only converts types.
 //!
 //! - [`params`]: robot, controller and integration parameters.
-//! - [`dynamics`]: the O(n) reduced dynamics (paper eq. 2, DESIGN.md section 2).
+//! - [`dynamics`]: the O(n) reduced dynamics (paper eq. 2, docs/model.md §2).
 //! - [`controller`]: the zeroing controller (paper eqs. 5-11).
 //! - [`trace`]: the serpenoid trace and its switches (paper eqs. 3, 4, 12).
 //! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics.

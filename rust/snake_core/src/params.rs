@@ -3,7 +3,7 @@
 
 use crate::error::{check_positive, check_range, SimError, SimResult};
 
-/// The snake robot (DESIGN.md section 1): `n` identical uniform links of length `2 l` and mass
+/// The snake robot (docs/model.md §1): `n` identical uniform links of length `2 l` and mass
 /// `m`, each with a passive wheel at its middle that cannot slip sideways.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RobotParams {
@@ -52,7 +52,7 @@ impl RobotParams {
     }
 }
 
-/// The zeroing controller (paper eqs. 5-11, DESIGN.md section 3).
+/// The zeroing controller (paper eqs. 5-11, docs/model.md §3).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ControllerParams {
     /// Damping gain of the head-angle constraint F1, 1/s. Default 4.
@@ -97,7 +97,7 @@ impl ControllerParams {
 /// Fixed-step integration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IntegrationParams {
-    /// RK4 step, s. Default 5e-3 (accurate to ~1e-9 on this problem, DESIGN.md section 3).
+    /// RK4 step, s. Default 5e-3 (accurate to ~1e-9 on this problem, docs/model.md §3).
     pub dt: f64,
 }
 

@@ -1,5 +1,5 @@
 //! The steady-gait initial condition: the body shape of a snake that has followed its serpenoid
-//! for ever. The passive chain is purely kinematic given the head's path (DESIGN.md section 2),
+//! for ever. The passive chain is purely kinematic given the head's path (docs/model.md §2),
 //! so the shape is found by following the head along the trace in arc length (RK4) from far
 //! behind until the start-up transient has died out.
 //!
@@ -108,7 +108,7 @@ fn follow_in_steps(
         return;
     }
     let ds = (to - from) / steps as f64;
-    // d theta_{i+1} / d s with the head at unit speed (DESIGN.md section 2 recursion).
+    // d theta_{i+1} / d s with the head at unit speed (docs/model.md §2 recursion).
     let rates = |s: f64, th: &[f64], out: &mut [f64]| {
         let (_, dth1, _) = gait.angle_derivs(s);
         let (mut v, mut w) = (1.0, dth1);

@@ -1,5 +1,5 @@
 //! The designed trace: a serpenoid curve (paper eqs. 3-4) made of segments joined at switches
-//! (paper eq. 12, corrected in DESIGN.md section 4).
+//! (paper eq. 12, corrected in docs/model.md §4).
 //!
 //! Each segment prescribes the head angle theta_d(eta) = w sin(k eta + psi) from its start
 //! `eta_start` to the next segment's start. Its world-frame curve integrates
@@ -82,7 +82,7 @@ impl Serpenoid {
         2.0 * PI / self.k
     }
 
-    /// Phase of the segment that continues `self` at `eta_sw` with `gait` (DESIGN.md section 4).
+    /// Phase of the segment that continues `self` at `eta_sw` with `gait` (docs/model.md §4).
     pub fn switched_phase(&self, eta_sw: f64, gait: Gait, rule: SwitchRule) -> SimResult<f64> {
         let k_b = gait.k();
         match rule {

@@ -1,4 +1,4 @@
-//! Physics validation of the simulator (DESIGN.md sections 2, 3, 4 and 6): an independent
+//! Physics validation of the simulator (docs/model.md §2, §3, §4 and §6): an independent
 //! full-coordinate formulation with Lagrange multipliers, the no-slip constraint, the energy
 //! balance, the controller's linear error dynamics, switching of the control constraint, the
 //! paper's Fig. 6 / 7 / 9 claims and the singular straight body.
@@ -73,7 +73,7 @@ fn stencil(h: f64, mut f: impl FnMut(f64) -> Vec<f64>) -> Vec<f64> {
 }
 
 // ------------------------------------------------------------------------------------------
-// 1. Full coordinates with Lagrange multipliers (DESIGN.md sections 1, 2 and 6)
+// 1. Full coordinates with Lagrange multipliers (docs/model.md §1, §2 and §6)
 // ------------------------------------------------------------------------------------------
 
 /// A robot, a state (theta, nu) and joint torques.
@@ -251,8 +251,8 @@ fn reduced(s: &Sample) -> Reduced {
     Reduced { nudot: nudot.to_vec(), wheel_speed, link_rate, link_accel }
 }
 
-/// Kane's reduced equations (paper eq. 2, DESIGN.md section 2) agree with the full-coordinate
-/// Lagrange-multiplier formulation on speeds and accelerations at random states (section 6).
+/// Kane's reduced equations (paper eq. 2, docs/model.md §2) agree with the full-coordinate
+/// Lagrange-multiplier formulation on speeds and accelerations at random states (§6).
 #[test]
 fn reduced_dynamics_match_lagrange_multiplier_formulation() {
     let mut rng = ChaCha8Rng::seed_from_u64(20240601);
@@ -296,7 +296,7 @@ fn reduced_dynamics_match_lagrange_multiplier_formulation() {
 // 2. No-slip constraint
 // ------------------------------------------------------------------------------------------
 
-/// No-slip constraint (DESIGN.md sections 1 and 6): along a long controlled run with switches
+/// No-slip constraint (docs/model.md §1 and §6): along a long controlled run with switches
 /// no wheel moves sideways, in its velocity (slip residual) or between steps (lateral
 /// displacement over step length, about the mean heading, is O(dt^2)).
 #[test]
@@ -342,7 +342,7 @@ fn energy_residual(sim: &mut Simulator, seconds: f64, switches: &[(Gait, f64)]) 
     (worst, torque)
 }
 
-/// Energy identity (DESIGN.md sections 2 and 6): KE(t) - KE(0) = int sum u_i phidot_i -
+/// Energy identity (docs/model.md §2 and §6): KE(t) - KE(0) = int sum u_i phidot_i -
 /// int sum (c_t v_i^2 + c_r thetadot_i^2), over a long run and over a switched, torque-limited one.
 #[test]
 fn energy_balance_holds_over_long_runs() {
@@ -417,7 +417,7 @@ fn gain_sets() -> [ControllerParams; 3] {
     [with(4.0, 4.0, 2.0, 1.0), with(5.0, 4.0, 3.0, 2.0), with(2.0, 10.0, 1.0, 3.0)]
 }
 
-/// Zeroing controller (DESIGN.md sections 3 and 6): from the steady start F1 = F2 = 0 and they
+/// Zeroing controller (docs/model.md §3 and §6): from the steady start F1 = F2 = 0 and they
 /// stay zero, with their rates, along a 30 s run.
 #[test]
 fn constraints_stay_zero_from_the_steady_start() {
@@ -435,7 +435,7 @@ fn after_naive_switch(ctrl: ControllerParams) -> Simulator {
     sim
 }
 
-/// Zeroing controller (DESIGN.md sections 3 and 6, paper eq. 7): after a naive switch makes F1
+/// Zeroing controller (docs/model.md §3 and §6, paper eq. 7): after a naive switch makes F1
 /// jump, F1 follows F1'' + alpha F1' + beta F1 = 0 exactly and F2 stays zero, for three gain sets.
 #[test]
 fn f1_follows_its_error_dynamics_after_a_naive_switch() {
@@ -454,7 +454,7 @@ fn f1_follows_its_error_dynamics_after_a_naive_switch() {
     }
 }
 
-/// Zeroing controller (DESIGN.md sections 3 and 6, paper eq. 6 in tracking form): a torque limit
+/// Zeroing controller (docs/model.md §3 and §6, paper eq. 6 in tracking form): a torque limit
 /// saturated by a naive switch pushes F2 off zero; once no torque saturates any more, F1 and F2
 /// both follow their linear error dynamics exactly.
 #[test]
@@ -498,7 +498,7 @@ fn norm(a: [f64; 2]) -> f64 {
     a[0].hypot(a[1])
 }
 
-/// Paper Figs. 7 and 9 (DESIGN.md section 4): a continuous switch where theta_d' also matches (same
+/// Paper Figs. 7 and 9 (docs/model.md §4): a continuous switch where theta_d' also matches (same
 /// amplitude, at the crest) keeps F1 = 0 and the head on the designed trace to round-off, while the
 /// naive switch to the same gait sends the head onto a trace shifted by more than 0.1 m.
 #[test]
@@ -513,7 +513,7 @@ fn continuous_switch_keeps_the_head_on_the_trace_and_naive_switch_strays() {
     assert!(naive > 0.1, "naive: {naive}");
 }
 
-/// DESIGN.md section 4 at the simulator level: a generic continuous switch keeps theta_d and the
+/// docs/model.md §4 at the simulator level: a generic continuous switch keeps theta_d and the
 /// sign of its slope; the jump of the slope theta_d' alone shifts the head's trace, by the
 /// first-order effect int e n_d d eta of the heading error e = F1 / l, F1'' + alpha F1' + beta F1
 /// = 0, F1(0) = 0, F1'(0) = -l V jump(theta_d'); the naive switch shifts it 20 times further.
@@ -548,7 +548,7 @@ fn generic_continuous_switch_shifts_the_head_only_by_the_slope_transient() {
     assert!(norm(continuous) < 1e-2 && naive > 20.0 * norm(continuous), "continuous {continuous:?}, naive {naive}");
 }
 
-/// DESIGN.md section 4, feasibility |theta_sw| <= w_b: at the crest of the default gait a
+/// docs/model.md §4, feasibility |theta_sw| <= w_b: at the crest of the default gait a
 /// continuous switch to w_b = 0.3 is infeasible. Reject fails with InfeasibleSwitch and changes
 /// nothing (a pending switch stays); Defer moves it to where |theta_d,old| falls to w_b.
 #[test]
@@ -620,7 +620,7 @@ fn max_diff<'a>(a: impl IntoIterator<Item = &'a f64>, b: impl IntoIterator<Item 
     a.into_iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
 }
 
-/// Paper Fig. 6 (DESIGN.md sections 3 and 6): at w = pi/4, n = 10, 2l = 1 m the steady gap of
+/// Paper Fig. 6 (docs/model.md §3 and §6): at w = pi/4, n = 10, 2l = 1 m the steady gap of
 /// wheel i to the trace grows toward the tail, and it is much smaller for 4L = 10 m than for 4L = 5 m.
 #[test]
 fn trace_gap_grows_toward_the_tail_and_shrinks_with_longer_cycles() {
@@ -665,7 +665,7 @@ fn kinematic_differences(with_gaps: bool) -> (f64, f64) {
     (pose, gap)
 }
 
-/// DESIGN.md section 3: in steady state the body pose is kinematic: every wheel is at the same
+/// docs/model.md §3: in steady state the body pose is kinematic: every wheel is at the same
 /// place, eta for eta, with other masses, friction, gains and reference speed.
 #[test]
 fn steady_body_pose_is_kinematic() {
@@ -698,14 +698,14 @@ fn steady_start_is_the_steady_gait_for_any_cycle_length() {
     }
 }
 
-/// DESIGN.md section 3: so is the gap to the trace (Simulator::trace_gaps).
+/// docs/model.md §3: so is the gap to the trace (Simulator::trace_gaps).
 #[test]
 fn trace_gap_is_kinematic() {
     let (_, gap) = kinematic_differences(true);
     assert!(gap < 1e-6, "gaps: {gap:e}");
 }
 
-/// Distance to a curve, as trace_gaps measures it (DESIGN.md section 3): a point 0.1 m off the
+/// Distance to a curve, as trace_gaps measures it (docs/model.md §3): a point 0.1 m off the
 /// designed trace along its normal, inside or outside the bend (radius >= 2 m), is 0.1 m from it.
 #[test]
 fn trace_distance_is_exact_on_both_sides_of_a_bend() {
@@ -730,7 +730,7 @@ fn trace_distance_is_exact_on_both_sides_of_a_bend() {
 // 7. The singular straight body
 // ------------------------------------------------------------------------------------------
 
-/// Singularity (DESIGN.md section 2): a gait of amplitude 1e-4 leaves the body nearly straight,
+/// Singularity (docs/model.md §2): a gait of amplitude 1e-4 leaves the body nearly straight,
 /// B nearly rank 1; stepping fails with SingularInput (a numerical error) instead of producing
 /// huge or NaN torques, and the failing step leaves the state unchanged.
 #[test]
@@ -752,7 +752,7 @@ fn nearly_straight_body_is_a_singular_input() {
     assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone()), before);
 }
 
-/// Singularity (DESIGN.md section 2) with the threshold switched off (min_singular_value = 0 is
+/// Singularity (docs/model.md §2) with the threshold switched off (min_singular_value = 0 is
 /// allowed): an exactly straight body (w = 1e-300) must still fail clearly, not hand out NaN
 /// torques; rejecting the zero threshold as a parameter would be a fix too.
 #[test]

@@ -1,5 +1,5 @@
 //! Property tests of the reduced dynamics, the controller and parameter validation over random
-//! robots and states (DESIGN.md sections 2, 3 and 6), with named proptest strategies.
+//! robots and states (docs/model.md §2, §3 and §6), with named proptest strategies.
 
 use std::f64::consts::PI;
 
@@ -131,7 +131,7 @@ fn close(a: f64, b: f64, tol: f64) -> bool {
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
-    /// Energy rate identity (DESIGN.md section 2): nu^T B u = sum u_i phidot_i,
+    /// Energy rate identity (docs/model.md §2): nu^T B u = sum u_i phidot_i,
     /// nu^T D nu = sum c_t v_i^2 + c_r thetadot_i^2, KE = 1/2 nu^T M nu = sum 1/2 (m v_i^2 +
     /// J thetadot_i^2), and dKE/dt along the motion equals input minus dissipated power.
     #[test]
@@ -162,7 +162,7 @@ proptest! {
         prop_assert!(close(dke, p_in - p_diss, 1e-10 * scale), "dKE/dt {} vs {} (scale {})", dke, p_in - p_diss, scale);
     }
 
-    /// Kane's mass and damping matrices (DESIGN.md section 2) are symmetric, and bounded below
+    /// Kane's mass and damping matrices (docs/model.md §2) are symmetric, and bounded below
     /// by the head link alone: M >= diag(m, J), D >= diag(c_t, c_r).
     #[test]
     fn mass_matrix_is_symmetric_positive_definite(c in case(1.4)) {
@@ -176,7 +176,7 @@ proptest! {
         prop_assert!(mat(&terms.mass).symmetric_eigenvalues().min() > 0.0);
     }
 
-    /// Terms::sigma_min is the smallest singular value of B (DESIGN.md section 2), also for
+    /// Terms::sigma_min is the smallest singular value of B (docs/model.md §2), also for
     /// nearly straight bodies, and G = B B^T.
     #[test]
     fn sigma_min_matches_the_svd_of_b(c in case(0.9), straight in prop::bool::ANY, squash in 1e-6f64..1e-2) {
@@ -212,7 +212,7 @@ fn control_case() -> impl Strategy<Value = (Case, ControllerParams, Serpenoid, f
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 
-    /// The zeroing controller (paper eqs. 5-11, DESIGN.md section 3): F1, F2 and their rates are
+    /// The zeroing controller (paper eqs. 5-11, docs/model.md §3): F1, F2 and their rates are
     /// as defined, the minimum-norm torques u = B^+ K lie in the row space of B and, unlimited,
     /// reproduce the desired accelerations exactly: M^-1 (B u - h - D nu) = nudot_desired; with a
     /// limit they are the unlimited ones clipped.

@@ -1,5 +1,5 @@
-//! The dynamics terms at one fixed state against an independent implementation
-//! (`data/sample_state.json`, from DESIGN.md section 6).
+//! The dynamics terms at one fixed state against an independent implementation: its output,
+//! committed at rust/snake_core/tests/data/sample_state.json (docs/model.md §6).
 
 use serde_json::Value;
 use snake_core::dynamics::{accelerations, evaluate, generalized_force, Scratch};
