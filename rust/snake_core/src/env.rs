@@ -9,7 +9,7 @@
 
 use std::sync::Arc;
 
-use crate::error::{check_range, SimError, SimResult};
+use crate::error::{check_count, check_range, SimError, SimResult};
 use crate::fastmath;
 use crate::geometry::{clearance, Clearance, Obstacle, Scenario, Shape};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
@@ -171,19 +171,16 @@ impl Default for EnvConfig {
 }
 
 impl EnvConfig {
+    /// Allowed RK4 steps per env step, `decision_steps`.
+    pub const DECISION_STEPS: [u32; 2] = [1, 100_000];
+
     pub fn validate(&self) -> SimResult<()> {
         self.robot.validate()?;
         self.ctrl.validate()?;
         self.integ.validate()?;
         check_range("nominal_w", self.nominal.w, 1e-3, Gait::W_MAX)?;
         check_range("nominal_L", self.nominal.quarter_length, Gait::L_MIN, Gait::L_MAX)?;
-        if !(1..=100_000).contains(&self.decision_steps) {
-            return Err(SimError::InvalidParam {
-                name: "decision_steps",
-                value: self.decision_steps.to_string(),
-                allowed: "[1, 100000]".into(),
-            });
-        }
+        check_count("decision_steps", self.decision_steps, Self::DECISION_STEPS)?;
         check_range("w_min", self.w_range[0], 0.05, Gait::W_MAX)?;
         check_range("w_max", self.w_range[1], self.w_range[0], Gait::W_MAX)?;
         check_range("L_min", self.l_range[0], Gait::L_MIN, 50.0)?;
@@ -478,7 +475,8 @@ impl Env {
             + self.cfg.robot.half_width
     }
 
-    fn tail_y(&self) -> f64 {
+    /// y of the rearmost body point, m.
+    pub fn tail_y(&self) -> f64 {
         self.points.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)
     }
 

@@ -1,6 +1,8 @@
 //! The one error type of the core. Every variant carries what went wrong, so the binding can
 //! turn it into a Python exception that names the parameter and its allowed range.
 
+use std::fmt::Display;
+
 use thiserror::Error;
 
 /// Everything the simulator can refuse or fail at.
@@ -47,5 +49,18 @@ pub fn check_positive(name: &'static str, value: f64, hi: f64) -> SimResult<()> 
         Ok(())
     } else {
         Err(SimError::InvalidParam { name, value: format!("{value}"), allowed: format!("(0, {hi}]") })
+    }
+}
+
+/// `value` as a count of type `T`, unless it lies outside `[lo, hi]` (or outside `T`): the error
+/// then names the parameter and the value as given (a negative one too, before any conversion).
+pub fn check_count<T, V>(name: &'static str, value: V, [lo, hi]: [T; 2]) -> SimResult<T>
+where
+    T: Copy + PartialOrd + Display,
+    V: Copy + Display + TryInto<T>,
+{
+    match value.try_into() {
+        Ok(v) if lo <= v && v <= hi => Ok(v),
+        _ => Err(SimError::InvalidParam { name, value: value.to_string(), allowed: format!("[{lo}, {hi}]") }),
     }
 }

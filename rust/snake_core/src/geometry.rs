@@ -130,6 +130,12 @@ impl Scenario {
         Ok(Self { corridor_half_width, obstacles })
     }
 
+    /// `new` from the corridor's full width W (walls at x = +-W/2, see [`corridor_half_width`]), as
+    /// Python and the scenario draws give it.
+    pub fn with_corridor_width(corridor_width: Option<f64>, obstacles: Vec<Obstacle>) -> SimResult<Self> {
+        Self::new(corridor_half_width(corridor_width), obstacles)
+    }
+
     /// The error `new` would give for these arguments, if any.
     pub fn check(corridor_half_width: Option<f64>, obstacles: &[Obstacle]) -> SimResult<()> {
         if let Some(w) = corridor_half_width {
@@ -153,6 +159,11 @@ impl Scenario {
         self.obstacles.extend_from_slice(obstacles);
         sort_by_y(&mut self.obstacles);
     }
+}
+
+/// W/2 of a corridor of width W, as [`Scenario`] holds it (None: open field).
+pub fn corridor_half_width(corridor_width: Option<f64>) -> Option<f64> {
+    corridor_width.map(|w| 0.5 * w)
 }
 
 /// Obstacles in course order (a stable sort: equal y keep their order).

@@ -13,9 +13,11 @@
 //! - [`geometry`]: capsules, obstacles, walls, clearance.
 //! - [`env`], [`batch`], [`workers`]: the environment step, its parallel batch and the batch's
 //!   worker threads.
+//! - [`args`]: the arguments of SnakeAvoid-v0, the public name of every environment setting.
 //! - [`scenarios`]: the scenario families and their draws (bit for bit numpy's).
 //! - [`render`]: frames drawn with tiny-skia.
 
+pub mod args;
 pub mod batch;
 pub mod controller;
 pub mod dynamics;

@@ -1,7 +1,7 @@
 //! Parameters of the robot, the controller and the integrator: plain structs whose every field
 //! states its unit and default, validated once at construction.
 
-use crate::error::{check_positive, check_range, SimError, SimResult};
+use crate::error::{check_count, check_positive, check_range, SimResult};
 
 /// The snake robot (docs/model.md §1): `n` identical uniform links of length `2 l` and mass
 /// `m`, each with a passive wheel at its middle that cannot slip sideways.
@@ -29,6 +29,15 @@ impl Default for RobotParams {
 }
 
 impl RobotParams {
+    /// Allowed number of links `n`.
+    pub const N_RANGE: [usize; 2] = [3, 256];
+
+    /// A number of links given as a signed integer (as Python gives it), checked as `validate`
+    /// checks `n`.
+    pub fn links(n: i64) -> SimResult<usize> {
+        check_count("n", n, Self::N_RANGE)
+    }
+
     /// Moment of inertia of a uniform link about its middle, kg m^2: J = m (2l)^2 / 12.
     pub fn inertia(&self) -> f64 {
         self.m * (2.0 * self.l).powi(2) / 12.0
@@ -40,9 +49,7 @@ impl RobotParams {
     }
 
     pub fn validate(&self) -> SimResult<()> {
-        if !(3..=256).contains(&self.n) {
-            return Err(SimError::InvalidParam { name: "n", value: self.n.to_string(), allowed: "[3, 256]".into() });
-        }
+        check_count("n", self.n, Self::N_RANGE)?;
         check_positive("l", self.l, 100.0)?;
         check_positive("m", self.m, 1e6)?;
         check_range("c_t", self.c_t, 0.0, 1e6)?;

@@ -290,13 +290,7 @@ impl BatchEnv {
 
     /// y of every env's rearmost body point (N,).
     fn tail_y<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
-        let tails: Vec<f64> = self
-            .batch
-            .envs()
-            .iter()
-            .map(|e| e.body_points().iter().map(|p| p[1]).fold(f64::INFINITY, f64::min))
-            .collect();
-        tails.into_pyarray(py)
+        self.batch.envs().iter().map(CoreEnv::tail_y).collect::<Vec<_>>().into_pyarray(py)
     }
 
     /// Episode totals of env i.

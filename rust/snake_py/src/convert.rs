@@ -4,6 +4,7 @@ use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
+use snake_core::args::{env_arg, ArgField, ENV_ARGS};
 use snake_core::env::{observation_layout, EnvConfig};
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::scenarios::{self, DrawnScenario, Family};
@@ -52,12 +53,7 @@ pub(crate) fn scenario_from(
             Ok(Obstacle { center: [x, y], shape })
         })
         .collect::<PyResult<Vec<_>>>()?;
-    if let Some(w) = corridor_width {
-        if !(w.is_finite() && w > 0.0) {
-            return Err(invalid("corridor_width", w, "[0.2, 1000]"));
-        }
-    }
-    Scenario::new(corridor_width.map(|w| 0.5 * w), obstacles).map_err(to_py)
+    Scenario::with_corridor_width(corridor_width, obstacles).map_err(to_py)
 }
 
 /// A drawn scenario as Python builds `Scenario` from it: (family, phase, corridor_width or
@@ -96,72 +92,25 @@ pub(crate) fn scenario_ranges(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
 /// numpy's `PCG64.state` as (state, inc, has_uint32, uinteger).
 pub(crate) type Pcg64State = (u128, u128, bool, u32);
 
-/// A real-valued SnakeAvoid-v0 argument: its name and where it lives in EnvConfig.
-type RealField = (&'static str, fn(&mut EnvConfig) -> &mut f64);
-
-/// Every real-valued argument, once: parsed by `config_from`, listed by `env_defaults`.
-const REAL_FIELDS: [RealField; 27] = [
-    ("l", |c| &mut c.robot.l),
-    ("m", |c| &mut c.robot.m),
-    ("c_t", |c| &mut c.robot.c_t),
-    ("c_r", |c| &mut c.robot.c_r),
-    ("half_width", |c| &mut c.robot.half_width),
-    ("alpha", |c| &mut c.ctrl.alpha),
-    ("beta", |c| &mut c.ctrl.beta),
-    ("vartheta", |c| &mut c.ctrl.vartheta),
-    ("xi", |c| &mut c.ctrl.xi),
-    ("speed", |c| &mut c.ctrl.speed),
-    ("min_singular_value", |c| &mut c.ctrl.min_singular_value),
-    ("dt", |c| &mut c.integ.dt),
-    ("nominal_w", |c| &mut c.nominal.w),
-    ("nominal_L", |c| &mut c.nominal.quarter_length),
-    ("w_min", |c| &mut c.w_range[0]),
-    ("w_max", |c| &mut c.w_range[1]),
-    ("L_min", |c| &mut c.l_range[0]),
-    ("L_max", |c| &mut c.l_range[1]),
-    ("reward_progress_weight", |c| &mut c.weights.progress),
-    ("reward_contact_weight", |c| &mut c.weights.contact),
-    ("reward_axis_weight", |c| &mut c.weights.axis),
-    ("reward_path_weight", |c| &mut c.weights.path),
-    ("reward_energy_weight", |c| &mut c.weights.energy),
-    ("reward_success_weight", |c| &mut c.weights.success),
-    ("reward_clearance_weight", |c| &mut c.weights.clearance),
-    ("clearance_margin", |c| &mut c.weights.clearance_margin),
-    ("reward_axis_peak_weight", |c| &mut c.weights.axis_peak),
-];
-
-/// Read an EnvConfig from a dict of known keys; unknown keys are an error.
+/// Read an EnvConfig from a dict of the arguments of `snake_core::args::ENV_ARGS`; unknown keys
+/// are an error, and so are values outside the ranges of the core's validation.
 pub(crate) fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
     let mut c = EnvConfig::default();
     for (key, value) in cfg.iter() {
         let key: String = key.extract()?;
-        let f =
-            || -> PyResult<f64> { value.extract::<f64>().map_err(|_| invalid(&key, value.to_string(), "a number")) };
-        if let Some((_, field)) = REAL_FIELDS.iter().find(|(name, _)| *name == key) {
-            *field(&mut c) = f()?;
-            continue;
-        }
-        match key.as_str() {
-            "n" => {
-                let n: i64 = value.extract().map_err(|_| invalid("n", value.to_string(), "an integer in [3, 256]"))?;
-                if !(3..=256).contains(&n) {
-                    return Err(invalid("n", n, "[3, 256]"));
-                }
-                c.robot.n = n as usize;
+        let Some(arg) = env_arg(&key) else {
+            return Err(invalid("config key", key, "a documented SnakeAvoid-v0 argument"));
+        };
+        let not = |allowed: &str| invalid(&key, value.to_string(), allowed);
+        let real = || value.extract::<f64>().map_err(|_| not("a number"));
+        match arg.field {
+            ArgField::Real(field) => *field(&mut c) = real()?,
+            ArgField::OptionalReal(field) => *field(&mut c) = if value.is_none() { None } else { Some(real()?) },
+            ArgField::Count { range: [lo, hi], .. } => {
+                let count: i64 = value.extract().map_err(|_| not(&format!("an integer in [{lo}, {hi}]")))?;
+                arg.set_count(&mut c, count).map_err(to_py)?;
             }
-            "torque_limit" => c.ctrl.torque_limit = if value.is_none() { None } else { Some(f()?) },
-            "decision_steps" => {
-                let s: i64 = value.extract().map_err(|_| invalid("decision_steps", value.to_string(), "an integer"))?;
-                if !(1..=100_000).contains(&s) {
-                    return Err(invalid("decision_steps", s, "[1, 100000]"));
-                }
-                c.decision_steps = s as u32;
-            }
-            "terminate_on_contact" => {
-                c.terminate_on_contact =
-                    value.extract().map_err(|_| invalid("terminate_on_contact", value.to_string(), "a bool"))?
-            }
-            other => return Err(invalid("config key", other, "a documented SnakeAvoid-v0 argument")),
+            ArgField::Flag(field) => *field(&mut c) = value.extract().map_err(|_| not("a bool"))?,
         }
     }
     c.validate().map_err(to_py)?;
@@ -173,12 +122,15 @@ pub(crate) fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
 pub(crate) fn env_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let mut c = EnvConfig::default();
     let d = PyDict::new(py);
-    d.set_item("n", c.robot.n)?;
-    d.set_item("torque_limit", c.ctrl.torque_limit)?;
-    d.set_item("decision_steps", c.decision_steps)?;
-    d.set_item("terminate_on_contact", c.terminate_on_contact)?;
-    for (name, field) in REAL_FIELDS {
-        d.set_item(name, *field(&mut c))?;
+    // In the order of `snake_core::args::ENV_ARGS`.
+    for arg in &ENV_ARGS {
+        let name = arg.name;
+        match arg.field {
+            ArgField::Real(field) => d.set_item(name, *field(&mut c))?,
+            ArgField::OptionalReal(field) => d.set_item(name, *field(&mut c))?,
+            ArgField::Count { get, .. } => d.set_item(name, get(&c))?,
+            ArgField::Flag(field) => d.set_item(name, *field(&mut c))?,
+        }
     }
     Ok(d)
 }

@@ -42,10 +42,7 @@ impl Simulator {
         phase: f64,
         head: (f64, f64),
     ) -> PyResult<Self> {
-        if !(3..=256).contains(&n) {
-            return Err(invalid("n", n, "[3, 256]"));
-        }
-        let robot = RobotParams { n: n as usize, l, m, c_t, c_r, half_width };
+        let robot = RobotParams { n: RobotParams::links(n).map_err(to_py)?, l, m, c_t, c_r, half_width };
         let ctrl = ControllerParams { alpha, beta, vartheta, xi, speed, torque_limit, min_singular_value };
         let gait = Gait::new(w, L).map_err(to_py)?;
         let sim = CoreSim::new(robot, ctrl, IntegrationParams { dt }, gait, phase, [head.0, head.1]).map_err(to_py)?;
