@@ -46,9 +46,10 @@ const fn real(name: &'static str, field: fn(&mut EnvConfig) -> &mut f64) -> EnvA
 
 const N_RANGE: [i64; 2] = [RobotParams::N_RANGE[0] as i64, RobotParams::N_RANGE[1] as i64];
 const DECISION_STEPS: [i64; 2] = [EnvConfig::DECISION_STEPS[0] as i64, EnvConfig::DECISION_STEPS[1] as i64];
+const OBSTACLE_SLOTS: [i64; 2] = [EnvConfig::OBSTACLE_SLOTS[0] as i64, EnvConfig::OBSTACLE_SLOTS[1] as i64];
 
 /// Every argument of SnakeAvoid-v0, once, in the order Python lists them.
-pub const ENV_ARGS: [EnvArg; 31] = [
+pub const ENV_ARGS: [EnvArg; 33] = [
     EnvArg {
         name: "n",
         field: ArgField::Count { range: N_RANGE, get: |c| c.robot.n as i64, set: |c, n| c.robot.n = n as usize },
@@ -90,6 +91,15 @@ pub const ENV_ARGS: [EnvArg; 31] = [
     real("reward_clearance_weight", |c| &mut c.weights.clearance),
     real("clearance_margin", |c| &mut c.weights.clearance_margin),
     real("reward_axis_peak_weight", |c| &mut c.weights.axis_peak),
+    EnvArg {
+        name: "obstacle_slots",
+        field: ArgField::Count {
+            range: OBSTACLE_SLOTS,
+            get: |c| c.obstacle_slots as i64,
+            set: |c, s| c.obstacle_slots = s as usize,
+        },
+    },
+    EnvArg { name: "look_ahead", field: ArgField::OptionalReal(|c| &mut c.look_ahead) },
 ];
 
 /// The argument named `name`, if any.
@@ -119,6 +129,8 @@ mod tests {
             weights:
                 RewardWeights { progress, contact, axis, path, energy, success, clearance, clearance_margin, axis_peak },
             terminate_on_contact,
+            obstacle_slots,
+            look_ahead,
         } = *c;
         let reals = [
             l,
@@ -151,6 +163,8 @@ mod tests {
         ];
         let mut out = vec![format!("{n}"), format!("{torque_limit:?}"), format!("{decision_steps}")];
         out.push(format!("{terminate_on_contact}"));
+        out.push(format!("{obstacle_slots}"));
+        out.push(format!("{look_ahead:?}"));
         out.extend(reals.iter().map(|x| format!("{:?}", x.to_bits())));
         out
     }

@@ -8,7 +8,7 @@
 //! scenario of each new episode from its own [`ScenarioSource`] ([`BatchEnv::set_source`]),
 //! inside the parallel pass.
 
-use crate::env::{Env, EpisodeTotals, StepInfo, OBS_DIM};
+use crate::env::{Env, EpisodeTotals, StepInfo};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
 use crate::scenarios::{sample_into, DrawnScenario, Family, Pcg64};
@@ -97,6 +97,8 @@ pub struct BatchEnv {
     /// The threads beside the caller's (None: one thread in all).
     workers: Option<Workers>,
     episodes: Vec<Episodes>,
+    /// Entries of every env's observation (they all have the same).
+    obs_dim: usize,
 }
 
 impl BatchEnv {
@@ -116,8 +118,21 @@ impl BatchEnv {
                 value: threads.to_string(),
                 allowed: "a number of threads the OS can start".into(),
             })?;
+        let obs_dim = envs[0].config().obs_dim();
+        if let Some(other) = envs.iter().find(|e| e.config().obs_dim() != obs_dim) {
+            return Err(SimError::InvalidParam {
+                name: "obstacle_slots",
+                value: format!("{} and {}", envs[0].config().obstacle_slots, other.config().obstacle_slots),
+                allowed: "the same for every env of a batch".into(),
+            });
+        }
         let n = envs.len();
-        Ok(Self { envs, workers, episodes: vec![Episodes::default(); n] })
+        Ok(Self { envs, workers, episodes: vec![Episodes::default(); n], obs_dim })
+    }
+
+    /// Entries of each env's observation (a row of the batch's observations).
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
     }
 
     pub fn len(&self) -> usize {
@@ -159,11 +174,11 @@ impl BatchEnv {
         }
     }
 
-    /// Run one command per environment, writing observations (len x OBS_DIM) and step infos.
+    /// Run one command per environment, writing observations (len x obs_dim) and step infos.
     /// Actions are checked first: on error nothing has changed.
     pub fn step(&mut self, commands: &[Command], obs: &mut [f32], infos: &mut [StepInfo]) -> SimResult<()> {
-        assert_eq!(obs.len(), self.envs.len() * OBS_DIM);
-        self.run(commands, obs.chunks_mut(OBS_DIM).map(Some).collect(), infos)
+        assert_eq!(obs.len(), self.envs.len() * self.obs_dim);
+        self.run(commands, obs.chunks_mut(self.obs_dim).map(Some).collect(), infos)
     }
 
     /// `step` writing the observations only of the environments with `observe[i]`; the other
@@ -175,9 +190,9 @@ impl BatchEnv {
         obs: &mut [f32],
         infos: &mut [StepInfo],
     ) -> SimResult<()> {
-        assert_eq!(obs.len(), self.envs.len() * OBS_DIM);
+        assert_eq!(obs.len(), self.envs.len() * self.obs_dim);
         assert_eq!(observe.len(), self.envs.len());
-        let rows = obs.chunks_mut(OBS_DIM).zip(observe).map(|(row, &o)| o.then_some(row)).collect();
+        let rows = obs.chunks_mut(self.obs_dim).zip(observe).map(|(row, &o)| o.then_some(row)).collect();
         self.run(commands, rows, infos)
     }
 
@@ -221,7 +236,7 @@ impl BatchEnv {
     }
 
     /// Step every env with its action (N x 3); an env whose episode ends is restarted, in a
-    /// scenario drawn from its source, as `mode` says. Writes observations (N x OBS_DIM), for
+    /// scenario drawn from its source, as `mode` says. Writes observations (N x obs_dim), for
     /// the envs that ended in a `SameStep` step their final observations into the same rows of
     /// `final_obs` (the other rows are left as they are), and one outcome per env. Checked first,
     /// with nothing changed on error: finite actions, and a source for every env.
@@ -234,10 +249,8 @@ impl BatchEnv {
         final_obs: &mut [f32],
         outcomes: &mut [Outcome],
     ) -> SimResult<()> {
-        let n = self.envs.len();
-        assert!(
-            actions.len() == n && outcomes.len() == n && obs.len() == n * OBS_DIM && final_obs.len() == n * OBS_DIM
-        );
+        let (n, dim) = (self.envs.len(), self.obs_dim);
+        assert!(actions.len() == n && outcomes.len() == n && obs.len() == n * dim && final_obs.len() == n * dim);
         for a in actions {
             check_action(a)?;
         }
@@ -277,8 +290,8 @@ impl BatchEnv {
             .iter_mut()
             .zip(actions)
             .zip(self.episodes.iter_mut())
-            .zip(obs.chunks_mut(OBS_DIM))
-            .zip(final_obs.chunks_mut(OBS_DIM))
+            .zip(obs.chunks_mut(dim))
+            .zip(final_obs.chunks_mut(dim))
             .zip(outcomes.iter_mut());
         for_each_parallel(self.workers.as_mut(), jobs, work)
     }
@@ -386,6 +399,7 @@ impl Blocks {
 mod tests {
     use super::*;
     use crate::env::EnvConfig;
+    use crate::env::OBS_DIM;
     use crate::geometry::{Obstacle, Shape};
     use crate::scenarios::sample;
 

@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use crate::error::{check_count, check_range, SimError, SimResult};
 use crate::fastmath;
-use crate::geometry::{clearance, Clearance, Obstacle, Scenario, Shape};
+use crate::geometry::{clearance, nearest, Clearance, Obstacle, Scenario, Shape, Target};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
 use crate::steady::SteadyGait;
@@ -23,16 +23,20 @@ pub const CLEARANCE_HORIZON: f64 = 5.0;
 pub const RANGE: f64 = 20.0;
 /// Lateral offsets are clipped to +-this, m.
 pub const LATERAL: f64 = 10.0;
-/// Obstacles described in the observation. Three: the body (10 links of 2l = 1 m) spans ~8.6 m
-/// along the course, so in a slalom (obstacles 4.5-6.5 m apart) the tail is still beside the
-/// first obstacle when the head needs to see the third.
+/// Obstacles described in SnakeAvoid-v0's observation (the default `obstacle_slots`). Three: the
+/// body (10 links of 2l = 1 m) spans ~8.6 m along the course, so in a slalom (obstacles 4.5-6.5 m
+/// apart) the tail is still beside the first obstacle when the head needs to see the third.
 pub const OBSTACLE_SLOTS: usize = 3;
+/// The most obstacle slots an observation can have.
+pub const MAX_OBSTACLE_SLOTS: usize = 8;
 /// Entries per obstacle slot.
 pub const SLOT_LEN: usize = 10;
 /// Entries before the obstacle slots.
 pub const BASE_LEN: usize = 11;
-/// Length of the observation vector.
+/// Length of SnakeAvoid-v0's observation vector (the default config's).
 pub const OBS_DIM: usize = BASE_LEN + OBSTACLE_SLOTS * SLOT_LEN;
+/// The longest observation vector.
+const MAX_OBS_DIM: usize = BASE_LEN + MAX_OBSTACLE_SLOTS * SLOT_LEN;
 
 /// One observation entry: (name, low, high, unit).
 type Field = (&'static str, f64, f64, &'static str);
@@ -74,9 +78,9 @@ fn field(i: usize) -> &'static Field {
     }
 }
 
-/// (name, low, high, unit) of every observation entry, in order.
-pub fn observation_layout() -> Vec<(String, f64, f64, &'static str)> {
-    (0..OBS_DIM)
+/// (name, low, high, unit) of every entry of an observation with `slots` obstacle slots, in order.
+pub fn observation_layout(slots: usize) -> Vec<(String, f64, f64, &'static str)> {
+    (0..BASE_LEN + slots * SLOT_LEN)
         .map(|i| {
             let (name, lo, hi, unit) = *field(i);
             let name = if i < BASE_LEN {
@@ -148,6 +152,12 @@ pub struct EnvConfig {
     pub weights: RewardWeights,
     /// End the episode at the first contact. Default true.
     pub terminate_on_contact: bool,
+    /// Obstacles the observation describes (its slots), in [1, MAX_OBSTACLE_SLOTS]. Default 3
+    /// (SnakeAvoid-v0); SnakeAvoid-v1 has 6.
+    pub obstacle_slots: usize,
+    /// How far ahead of the head an obstacle's near edge may lie to be shown, m; None: no limit
+    /// (SnakeAvoid-v0). Default None; SnakeAvoid-v1 has 6 m.
+    pub look_ahead: Option<f64>,
 }
 
 impl Default for EnvConfig {
@@ -166,6 +176,8 @@ impl Default for EnvConfig {
             l_range: [1.0, 4.0],
             weights: RewardWeights::default(),
             terminate_on_contact: true,
+            obstacle_slots: OBSTACLE_SLOTS,
+            look_ahead: None,
         }
     }
 }
@@ -173,6 +185,15 @@ impl Default for EnvConfig {
 impl EnvConfig {
     /// Allowed RK4 steps per env step, `decision_steps`.
     pub const DECISION_STEPS: [u32; 2] = [1, 100_000];
+    /// Allowed `obstacle_slots`.
+    pub const OBSTACLE_SLOTS: [usize; 2] = [1, MAX_OBSTACLE_SLOTS];
+    /// Allowed `look_ahead`, m.
+    pub const LOOK_AHEAD: [f64; 2] = [0.0, 1e3];
+
+    /// Length of the observation vector.
+    pub fn obs_dim(&self) -> usize {
+        BASE_LEN + self.obstacle_slots * SLOT_LEN
+    }
 
     pub fn validate(&self) -> SimResult<()> {
         self.robot.validate()?;
@@ -181,6 +202,10 @@ impl EnvConfig {
         check_range("nominal_w", self.nominal.w, 1e-3, Gait::W_MAX)?;
         check_range("nominal_L", self.nominal.quarter_length, Gait::L_MIN, Gait::L_MAX)?;
         check_count("decision_steps", self.decision_steps, Self::DECISION_STEPS)?;
+        check_count("obstacle_slots", self.obstacle_slots, Self::OBSTACLE_SLOTS)?;
+        if let Some(ahead) = self.look_ahead {
+            check_range("look_ahead", ahead, Self::LOOK_AHEAD[0], Self::LOOK_AHEAD[1])?;
+        }
         check_range("w_min", self.w_range[0], 0.05, Gait::W_MAX)?;
         check_range("w_max", self.w_range[1], self.w_range[0], Gait::W_MAX)?;
         check_range("L_min", self.l_range[0], Gait::L_MIN, 50.0)?;
@@ -325,11 +350,11 @@ pub struct Env {
 #[derive(Debug, Clone, Copy, Default)]
 struct Upcoming {
     /// Indices into the scenario's obstacles of the first `count` slots.
-    obstacles: [usize; OBSTACLE_SLOTS],
+    obstacles: [usize; MAX_OBSTACLE_SLOTS],
     count: usize,
     /// Per slot, the trace's x minus the obstacle's at the obstacle's near edge, centre and far
     /// edge in y.
-    trace_dx: [[f64; 3]; OBSTACLE_SLOTS],
+    trace_dx: [[f64; 3]; MAX_OBSTACLE_SLOTS],
     /// Revision of the trace that `trace_dx` is of (None: none yet in this episode).
     revision: Option<u64>,
 }
@@ -414,8 +439,9 @@ impl Env {
     }
 
     /// Bring `upcoming` up to date with the body at `self.points` and the trace: the first
-    /// OBSTACLE_SLOTS obstacles (in the scenario's order, by y) whose far side the tail has not
-    /// passed.
+    /// `obstacle_slots` obstacles (in the scenario's order, by y) whose far side the tail has not
+    /// passed and whose near side lies at most `look_ahead` ahead of the head. Those beyond the
+    /// slots, the farthest along the course, are left out until slots free up.
     fn update_upcoming(&mut self) {
         let r = self.cfg.robot.half_width;
         let tail_y = self.tail_y();
@@ -425,8 +451,10 @@ impl Env {
         // The slot of the old ones that held obstacle i, if its positions still hold.
         let kept = |i: usize| old.obstacles[..old.count].iter().position(|&j| j == i).filter(|_| same_trace);
         let mut new = Upcoming { revision: Some(trace.revision()), ..Upcoming::default() };
+        let horizon = self.cfg.look_ahead.map_or(f64::INFINITY, |ahead| self.sim.head()[1] + ahead);
         let upcoming = self.scenario.obstacles.iter().enumerate().filter(|(_, ob)| ob.far_y() + r >= tail_y);
-        for (slot, (i, ob)) in upcoming.take(OBSTACLE_SLOTS).enumerate() {
+        let in_sight = upcoming.filter(|(_, ob)| ob.center[1] - ob.half_extents()[1] <= horizon);
+        for (slot, (i, ob)) in in_sight.take(self.cfg.obstacle_slots).enumerate() {
             new.obstacles[slot] = i;
             new.trace_dx[slot] = match kept(i) {
                 Some(k) => old.trace_dx[k],
@@ -476,6 +504,12 @@ impl Env {
     }
 
     /// y of the rearmost body point, m.
+    /// The obstacle or wall nearest to the body, the link nearest to it (0: the head link) and
+    /// their gap (see [`crate::geometry::nearest`]): where a failed episode ran into something.
+    pub fn nearest_contact(&self) -> Option<(Target, usize, f64)> {
+        nearest(&self.points, self.cfg.robot.half_width, &self.scenario)
+    }
+
     pub fn tail_y(&self) -> f64 {
         self.points.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min)
     }
@@ -620,9 +654,11 @@ impl Env {
         Ok(info)
     }
 
-    /// Write the observation (see [`observation_layout`]) into `out`, clipped to its bounds.
+    /// Write the observation (see [`observation_layout`]) into `out` (`obs_dim` entries),
+    /// clipped to its bounds.
     pub fn observe(&self, out: &mut [f32]) {
-        let mut o = [0.0f64; OBS_DIM];
+        debug_assert_eq!(out.len(), self.cfg.obs_dim());
+        let mut o = [0.0f64; MAX_OBS_DIM];
         let sim = &self.sim;
         let gait = sim.gait();
         let eta = sim.eta();
@@ -693,6 +729,75 @@ fn center_on_course(sim: &mut Simulator) {
 mod tests {
     use super::*;
     use crate::geometry::Obstacle;
+
+    /// SnakeAvoid-v1's observation (6 slots, 6 m look-ahead) in a scene with more obstacles than
+    /// slots: it shows exactly the obstacles the body has not passed whose near edge lies within
+    /// the look-ahead, nearest first, the farthest beyond the sixth dropped; an obstacle enters
+    /// when the head comes within 6 m of it.
+    #[test]
+    fn the_slots_show_the_obstacles_in_sight_nearest_first() {
+        let cfg = EnvConfig { obstacle_slots: 6, look_ahead: Some(6.0), ..EnvConfig::default() };
+        let obstacles: Vec<Obstacle> = (0..12)
+            .map(|i| Obstacle { center: [3.5, 2.0 + 1.2 * i as f64], shape: Shape::Circle { radius: 0.2 } })
+            .collect();
+        let mut env = Env::new(cfg, Scenario::new(None, obstacles).unwrap(), 0.0).unwrap();
+        let mut obs = vec![0.0f32; cfg.obs_dim()];
+        assert_eq!(cfg.obs_dim(), 71);
+        let (mut entered, mut full) = (false, false);
+        for step in 0..60 {
+            env.observe(&mut obs);
+            let (r, tail_y, head_y) = (cfg.robot.half_width, env.tail_y(), env.sim().head()[1]);
+            let expected: Vec<usize> = (0..12)
+                .filter(|&i| {
+                    let o = &env.scenario().obstacles[i];
+                    o.far_y() + r >= tail_y && o.center[1] - o.half_extents()[1] <= head_y + 6.0
+                })
+                .take(6)
+                .collect();
+            for slot in 0..6 {
+                let base = BASE_LEN + slot * SLOT_LEN;
+                match expected.get(slot) {
+                    Some(&i) => {
+                        let o = &env.scenario().obstacles[i];
+                        assert_eq!(obs[base], 1.0, "step {step}, slot {slot}");
+                        assert_eq!(obs[base + 2], (o.center[1] - head_y) as f32, "step {step}: slot {slot} holds {i}");
+                    }
+                    None => assert!(obs[base..base + SLOT_LEN].iter().all(|&x| x == 0.0), "step {step}: {slot} empty"),
+                }
+            }
+            full |= expected.len() == 6;
+            entered |= expected.len() < 6 && expected.last().is_some_and(|&i| i < 11);
+            if env.step([0.0, 0.0, -1.0]).unwrap().terminated {
+                break;
+            }
+        }
+        assert!(full && entered, "the scene must fill the slots and leave obstacles out of sight");
+        // v0's layout (3 slots, no look-ahead) is the first 41 entries of the names.
+        let v1 = observation_layout(6);
+        assert_eq!(v1.len(), 71);
+        assert_eq!(observation_layout(OBSTACLE_SLOTS)[..], v1[..OBS_DIM]);
+        assert_eq!(v1[70].0, "obstacle6_trace_dx_far");
+    }
+
+    /// `nearest_contact` names the obstacle or wall nearest to the body and the link nearest to it.
+    #[test]
+    fn nearest_contact_names_the_obstacle_and_link() {
+        let obstacles = vec![
+            Obstacle { center: [0.0, 30.0], shape: Shape::Circle { radius: 0.3 } },
+            Obstacle { center: [0.0, 1.2], shape: Shape::Rect { width: 0.4, depth: 0.4 } },
+        ];
+        let env = Env::new(EnvConfig::default(), Scenario::new(Some(20.0), obstacles).unwrap(), 0.0).unwrap();
+        // Sorted by y: the rectangle ahead of the head is obstacle 0, and the head link nearest to it.
+        let (target, link, gap) = env.nearest_contact().unwrap();
+        assert_eq!((target, link), (Target::Obstacle(0), 0));
+        let head = env.body_points()[0];
+        assert!(gap < (1.0 - head[1]).abs() + 0.5, "{gap}");
+        let walls = Env::new(EnvConfig::default(), Scenario::new(Some(2.0), vec![]).unwrap(), 0.0).unwrap();
+        let (target, _, gap) = walls.nearest_contact().unwrap();
+        assert!(matches!(target, Target::LeftWall | Target::RightWall) && gap < 1.0, "{target:?} {gap}");
+        let empty = Env::new(EnvConfig::default(), Scenario::new(None, vec![]).unwrap(), 0.0).unwrap();
+        assert_eq!(empty.nearest_contact(), None);
+    }
 
     /// A sibling is the env that `Env::new` builds, bit for bit through an episode with switches,
     /// and it shares the steady shapes rather than building them again.

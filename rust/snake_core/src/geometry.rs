@@ -284,6 +284,39 @@ pub fn clearance(points: &[[f64; 2]], r: f64, scenario: &Scenario, horizon: f64)
     out
 }
 
+/// What a link can run into.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// The obstacle of this index in the scenario's order (by y).
+    Obstacle(usize),
+    /// The wall at x = -W/2.
+    LeftWall,
+    /// The wall at x = +W/2.
+    RightWall,
+}
+
+/// The obstacle or wall nearest to the capsule chain through `points` (radius `r`), the link
+/// nearest to it (0: the head link) and their gap (negative: overlap); None in a scenario with
+/// neither. Ties go to the first obstacle, then to the wall, then to the link nearer the head.
+pub fn nearest(points: &[[f64; 2]], r: f64, scenario: &Scenario) -> Option<(Target, usize, f64)> {
+    let mut best: Option<(Target, usize, f64)> = None;
+    let mut offer = |target: Target, link: usize, gap: f64| {
+        if !best.is_some_and(|(_, _, g)| gap >= g) {
+            best = Some((target, link, gap));
+        }
+    };
+    for (link, pair) in points.windows(2).enumerate() {
+        for (i, o) in scenario.obstacles.iter().enumerate() {
+            offer(Target::Obstacle(i), link, o.segment_distance(pair[0], pair[1]) - r);
+        }
+        if let Some(half) = scenario.corridor_half_width {
+            offer(Target::LeftWall, link, pair[0][0].min(pair[1][0]) + half - r);
+            offer(Target::RightWall, link, half - pair[0][0].max(pair[1][0]) - r);
+        }
+    }
+    best
+}
+
 /// Per-link contact flags (for drawing): link i touches an obstacle or a wall.
 pub fn link_contacts(points: &[[f64; 2]], r: f64, scenario: &Scenario) -> Vec<bool> {
     points

@@ -571,7 +571,7 @@ mod tests {
                 }
             }
             corridors += s.corridor_width.is_some() as usize;
-            assert!(s.corridor_width.is_none_or(|w| (2.8..=5.0).contains(&w)));
+            assert!(!s.corridor_width.is_some_and(|w| !(2.8..=5.0).contains(&w)));
         }
         assert_eq!(counts[0], 0);
         assert!(counts[1..].iter().all(|&c| c > 350), "each count 1-8 drawn about 500 times: {counts:?}");

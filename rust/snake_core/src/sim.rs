@@ -375,6 +375,14 @@ pub struct Simulator {
     follow: FollowScratch,
 }
 
+/// Allowed gait phase at the head at the start of an episode, rad.
+pub const PHASE_RANGE: [f64; 2] = [-1e6, 1e6];
+
+/// Refuse a start phase outside [`PHASE_RANGE`].
+pub fn check_phase(phase: f64) -> SimResult<()> {
+    check_range("phase", phase, PHASE_RANGE[0], PHASE_RANGE[1])
+}
+
 impl Simulator {
     /// The robot in its steady gait on `gait` with phase `phase` at its head (theta_d(0) =
     /// w sin(phase)), head wheel at `head`, moving at the reference speed: F1 = F2 = 0.
@@ -433,7 +441,7 @@ impl Simulator {
         let robot = *steady.robot();
         let model = Model::new(robot, ctrl)?;
         integ.validate()?;
-        check_range("phase", phase, -1e6, 1e6)?;
+        check_phase(phase)?;
         check_range("head", head[0], -1e9, 1e9)?;
         check_range("head", head[1], -1e9, 1e9)?;
         if model.state_len() != self.state.len() {

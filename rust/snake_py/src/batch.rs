@@ -7,7 +7,7 @@ use numpy::{
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use snake_core::batch::{Autoreset, BatchEnv as CoreBatch, Command, Outcome, ScenarioSource};
-use snake_core::env::{Env as CoreEnv, EpisodeTotals, StepInfo, OBS_DIM};
+use snake_core::env::{Env as CoreEnv, EpisodeTotals, StepInfo};
 use snake_core::scenarios::Pcg64;
 
 use crate::convert::{config_from, drawn_tuple, family_from, scenario_from, DrawnTuple, ObstacleTuple, Pcg64State};
@@ -38,7 +38,7 @@ pub(crate) struct BatchEnv {
 
 impl BatchEnv {
     pub(crate) fn from_core(batch: CoreBatch) -> Self {
-        let final_scratch = vec![0.0; batch.len() * OBS_DIM];
+        let final_scratch = vec![0.0; batch.len() * batch.obs_dim()];
         Self { batch, final_scratch }
     }
 }
@@ -100,7 +100,7 @@ impl BatchEnv {
         if max_episode_steps == Some(0) {
             return Err(invalid("max_episode_steps", 0, "None or >= 1"));
         }
-        let obs = PyArray2::<f32>::zeros(py, [n, OBS_DIM], false);
+        let obs = PyArray2::<f32>::zeros(py, [n, self.batch.obs_dim()], false);
         // SAFETY: the array is new and C-contiguous, and nothing else holds it until it is returned
         // (on error it is dropped unseen).
         let obs_rows = unsafe { obs.as_slice_mut() }.expect("a new array is contiguous");
@@ -190,7 +190,8 @@ impl BatchEnv {
             }
         }
         let observed = !matches!(observe, Observe::All(false));
-        let mut obs = vec![0.0f32; if observed { n * OBS_DIM } else { 0 }];
+        let dim = self.batch.obs_dim();
+        let mut obs = vec![0.0f32; if observed { n * dim } else { 0 }];
         let mut infos = vec![StepInfo::default(); n];
         let batch = &mut self.batch;
         py.detach(|| match &observe {
@@ -201,15 +202,23 @@ impl BatchEnv {
         .map_err(to_py)?;
         let totals: Vec<EpisodeTotals> = self.batch.envs().iter().map(CoreEnv::totals).collect();
         let info = info_columns(py, &infos, &totals)?;
-        let obs = observed.then(|| Array2::from_shape_vec((n, OBS_DIM), obs).expect("n x D").into_pyarray(py));
+        let obs = observed.then(|| Array2::from_shape_vec((n, dim), obs).expect("n x D").into_pyarray(py));
         Ok((obs, column(py, infos.iter().map(StepInfo::reward)), column(py, infos.iter().map(|i| i.terminated)), info))
     }
 
-    /// Env `i` draws its next episodes' scenarios from `family` with numpy's PCG64 in `state`
-    /// ((state, inc, has_uint32, uinteger) of `PCG64.state`), continuing that stream.
-    fn set_source(&mut self, i: usize, family: &str, state: Pcg64State) -> PyResult<()> {
+    /// Env `i` draws its next episodes' scenarios from `family` (with the parameters `kwargs`)
+    /// with numpy's PCG64 in `state` ((state, inc, has_uint32, uinteger) of `PCG64.state`),
+    /// continuing that stream.
+    #[pyo3(signature = (i, family, state, kwargs = None))]
+    fn set_source(
+        &mut self,
+        i: usize,
+        family: &str,
+        state: Pcg64State,
+        kwargs: Option<&Bound<'_, PyDict>>,
+    ) -> PyResult<()> {
         self.env(i)?;
-        let family = family_from(family)?;
+        let family = family_from(family, kwargs)?;
         let (s, inc, has_uint32, uinteger) = state;
         self.batch.set_source(i, ScenarioSource { family, rng: Pcg64::from_numpy_state(s, inc, has_uint32, uinteger) });
         Ok(())
@@ -249,7 +258,8 @@ impl BatchEnv {
             _ => return Err(invalid("mode", mode, "'next_step' or 'same_step'")),
         };
         let n = self.batch.len();
-        let final_obs = (mode == Autoreset::SameStep).then(|| PyArray2::<f32>::zeros(py, [n, OBS_DIM], false));
+        let final_obs =
+            (mode == Autoreset::SameStep).then(|| PyArray2::<f32>::zeros(py, [n, self.batch.obs_dim()], false));
         // SAFETY: the array is new and C-contiguous, and nothing else holds it until it is returned
         // (on error it is dropped unseen).
         let final_rows = final_obs.as_ref().map(|a| unsafe { a.as_slice_mut() }.expect("a new array is contiguous"));

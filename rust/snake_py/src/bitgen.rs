@@ -2,6 +2,7 @@
 
 use pyo3::intern;
 use pyo3::prelude::*;
+use pyo3::types::PyDict;
 use pyo3::types::{PyCapsule, PyCapsuleMethods};
 use snake_core::scenarios::{self, RawDraws};
 use std::ffi::c_void;
@@ -46,11 +47,16 @@ impl RawDraws for NumpyDraws {
     }
 }
 
-/// Draw a scenario of `family` with numpy's `bit_generator`, holding its lock as numpy's own
-/// draws do, as a drawn tuple (see `DrawnTuple`).
+/// Draw a scenario of `family` (with the parameters `kwargs`) with numpy's `bit_generator`,
+/// holding its lock as numpy's own draws do, as a drawn tuple (see `DrawnTuple`).
 #[pyfunction]
-pub(crate) fn sample_scenario(family: &str, bit_generator: &Bound<'_, PyAny>) -> PyResult<DrawnTuple> {
-    let family = family_from(family)?;
+#[pyo3(signature = (family, bit_generator, kwargs = None))]
+pub(crate) fn sample_scenario(
+    family: &str,
+    bit_generator: &Bound<'_, PyAny>,
+    kwargs: Option<&Bound<'_, PyDict>>,
+) -> PyResult<DrawnTuple> {
+    let family = family_from(family, kwargs)?;
     let py = bit_generator.py();
     let not_a_bit_generator =
         || invalid("bit_generator", bit_generator, "a numpy BitGenerator (Generator.bit_generator)");

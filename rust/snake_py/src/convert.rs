@@ -5,7 +5,7 @@ use numpy::{IntoPyArray, PyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use snake_core::args::{env_arg, ArgField, ENV_ARGS};
-use snake_core::env::{observation_layout, EnvConfig};
+use snake_core::env::{observation_layout, EnvConfig, OBSTACLE_SLOTS};
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::scenarios::{self, DrawnScenario, Family};
 use snake_core::{Infeasible, SwitchRule};
@@ -72,8 +72,44 @@ pub(crate) fn drawn_tuple(d: &DrawnScenario) -> DrawnTuple {
     (d.family.name(), d.phase, d.corridor_width, obstacles)
 }
 
-pub(crate) fn family_from(name: &str) -> PyResult<Family> {
-    Family::from_name(name).map_err(to_py)
+/// The family `name` with the parameters of `kwargs` ({name: number or [lo, hi]}; only the
+/// dense family takes any), checked by the core.
+pub(crate) fn family_from(name: &str, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Family> {
+    let mut params: Vec<(String, Vec<f64>)> = Vec::new();
+    for (key, value) in kwargs.into_iter().flat_map(|d| d.iter()) {
+        let key: String = key.extract().map_err(|_| invalid("scenario_kwargs", &key, "string keys"))?;
+        let values = match value.extract::<f64>() {
+            Ok(x) if !value.is_instance_of::<pyo3::types::PyBool>() => vec![x],
+            _ => value
+                .extract::<Vec<f64>>()
+                .ok()
+                .filter(|_| !value.is_instance_of::<pyo3::types::PyString>())
+                .ok_or_else(|| invalid(&key, &value, "a number or a [lo, hi] pair of numbers"))?,
+        };
+        params.push((key, values));
+    }
+    let borrowed: Vec<(&str, &[f64])> = params.iter().map(|(k, v)| (k.as_str(), v.as_slice())).collect();
+    Family::with_params(name, &borrowed).map_err(to_py)
+}
+
+/// Every family's name, and the dense family's parameters: {name: (default values, low, high,
+/// is a range)}.
+#[pyfunction]
+pub(crate) fn scenario_families(py: Python<'_>) -> PyResult<(Vec<&'static str>, Bound<'_, PyDict>)> {
+    let dense = scenarios::DenseParams::default();
+    let d = PyDict::new(py);
+    for (name, lo, hi, is_range) in scenarios::DenseParams::KEYS {
+        d.set_item(name, (dense.get(name).expect("every key has values"), lo, hi, is_range))?;
+    }
+    Ok((Family::NAMES.to_vec(), d))
+}
+
+/// Check a scenario as the env would take it (corridor width or None, obstacle tuples, start
+/// phase): None, or InvalidParameterError naming what is wrong.
+#[pyfunction]
+pub(crate) fn check_scenario(corridor_width: Option<f64>, obstacles: Vec<ObstacleTuple>, phase: f64) -> PyResult<()> {
+    scenario_from(corridor_width, obstacles)?;
+    snake_core::sim::check_phase(phase).map_err(to_py)
 }
 
 /// The ranges the scenario families draw from: {name: (low, high)}, with `rect_probability`
@@ -135,11 +171,14 @@ pub(crate) fn env_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(d)
 }
 
-/// (name, low, high, unit) of every observation entry.
+/// (name, low, high, unit) of every entry of an observation with `obstacle_slots` slots.
 #[pyfunction]
-pub(crate) fn observation_fields(py: Python<'_>) -> PyResult<Bound<'_, PyList>> {
+#[pyo3(signature = (obstacle_slots = OBSTACLE_SLOTS))]
+pub(crate) fn observation_fields(py: Python<'_>, obstacle_slots: usize) -> PyResult<Bound<'_, PyList>> {
+    let cfg = EnvConfig { obstacle_slots, ..EnvConfig::default() };
+    cfg.validate().map_err(to_py)?;
     let list = PyList::empty(py);
-    for (name, lo, hi, unit) in observation_layout() {
+    for (name, lo, hi, unit) in observation_layout(cfg.obstacle_slots) {
         list.append(PyTuple::new(
             py,
             [

@@ -5,7 +5,8 @@ use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyArrayMethods};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use snake_core::batch::BatchEnv as CoreBatch;
-use snake_core::env::{Env as CoreEnv, OBS_DIM};
+use snake_core::env::Env as CoreEnv;
+use snake_core::geometry::Target;
 use snake_core::render::render_rgb;
 use snake_core::Gait;
 
@@ -58,10 +59,32 @@ impl Env {
     }
 
     fn observation<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
-        let obs = PyArray1::<f32>::zeros(py, OBS_DIM, false);
+        let obs = PyArray1::<f32>::zeros(py, self.env.config().obs_dim(), false);
         // SAFETY: the array is new and C-contiguous, and nothing else holds it yet.
         self.env.observe(unsafe { obs.as_slice_mut() }.expect("a new array is contiguous"));
         obs
+    }
+
+    /// The obstacle (its index, by y) or wall ("left_wall", "right_wall") nearest to the body,
+    /// and the link nearest to it (0: the head link); (None, None) in a scenario with neither.
+    fn nearest_contact<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Option<usize>)> {
+        Ok(match self.env.nearest_contact() {
+            None => (py.None().into_bound(py), None),
+            Some((target, link, _)) => {
+                let target = match target {
+                    Target::Obstacle(i) => i.into_pyobject(py)?.into_any(),
+                    Target::LeftWall => "left_wall".into_pyobject(py)?.into_any(),
+                    Target::RightWall => "right_wall".into_pyobject(py)?.into_any(),
+                };
+                (target, Some(link))
+            }
+        })
+    }
+
+    /// Entries of the observation.
+    #[getter]
+    fn obs_dim(&self) -> usize {
+        self.env.config().obs_dim()
     }
 
     /// Totals of the episode so far.

@@ -32,6 +32,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(convert::env_defaults, m)?)?;
     m.add_function(wrap_pyfunction!(bitgen::sample_scenario, m)?)?;
     m.add_function(wrap_pyfunction!(convert::scenario_ranges, m)?)?;
+    m.add_function(wrap_pyfunction!(convert::scenario_families, m)?)?;
+    m.add_function(wrap_pyfunction!(convert::check_scenario, m)?)?;
     m.add("InvalidParameterError", m.py().get_type::<InvalidParameterError>())?;
     m.add("InfeasibleSwitchError", m.py().get_type::<InfeasibleSwitchError>())?;
     m.add("NumericalError", m.py().get_type::<NumericalError>())?;

@@ -5,7 +5,6 @@ use pyo3::intern;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 use snake_core::batch::Outcome;
-use snake_core::env::OBS_DIM;
 
 use crate::info::column;
 
@@ -33,7 +32,8 @@ pub(crate) fn sb3_step<'py>(
             d.set_item(intern!(py, "switches"), o.totals.switches)?;
             d.set_item(intern!(py, "energy"), o.totals.energy)?;
             d.set_item(intern!(py, "numerical_failure"), o.info.numerical_failure)?;
-            let last = PyArray1::from_slice(py, &final_obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
+            let dim = final_obs.len() / n;
+            let last = PyArray1::from_slice(py, &final_obs[i * dim..(i + 1) * dim]);
             d.set_item(intern!(py, "terminal_observation"), last)?;
             d.set_item(intern!(py, "TimeLimit.truncated"), o.truncated)?;
             let episode = PyDict::new(py);
