@@ -1,12 +1,12 @@
 """The shipped v0 policy and the rule baselines on the default evaluation set give the per-episode
 records saved in `tests/fixtures/v0_default_set_episodes.json` before the code was reorganised
-(binding split, one owner per fact): refactoring must not change what SnakeAvoid-v0 does."""
+(binding split, one owner per fact, the policy folder read without unpickling): refactoring must
+not change what SnakeAvoid-v0 does. (Records have gained fields since; the saved ones must hold.)"""
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -35,9 +35,8 @@ def test_default_set_episodes_match_the_fixture(spec: str) -> None:
     env = gym.make("SnakeAvoid-v0")
     policy = make_policy(spec)
     for i, (scenario, expected) in enumerate(zip(scenarios, fixture["policies"][spec], strict=True)):
-        record = asdict(run_episode(env, policy, scenario))
-        record.pop("head_path")
-        assert record.keys() == expected.keys()
-        diffs = {k: (record[k], expected[k]) for k in record if not same(record[k], expected[k])}
+        record = run_episode(env, policy, scenario, index=i).record()
+        assert record.keys() >= expected.keys()
+        diffs = {k: (record[k], expected[k]) for k in expected if not same(record[k], expected[k])}
         assert not diffs, f"{spec}, scenario {i}: {diffs}"
     env.close()

@@ -8,6 +8,7 @@ import json
 import math
 import pickle
 import threading
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -58,22 +59,51 @@ def colour_count(frame: np.ndarray, colour: tuple[int, int, int]) -> int:
 # ----------------------------------------------------------------------------- checkers
 
 
-def test_gymnasium_env_checker_passes_without_warnings(no_warnings: None) -> None:
+def registered(env_id: str, **kwargs: Any) -> SnakeAvoidEnv:
+    """The env `gym.make(env_id)` wraps. gym.make warns that v0 is not the newest version; the
+    checkers below then run with every warning an error."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
+        return gym.make(env_id, **kwargs).unwrapped  # type: ignore[return-value]
+
+
+@pytest.mark.parametrize("env_id", ["SnakeAvoid-v0", "SnakeAvoid-v1"])
+def test_gymnasium_env_checker_passes_without_warnings(env_id: str) -> None:
     from gymnasium.utils.env_checker import check_env
 
-    check_env(gym.make("SnakeAvoid-v0").unwrapped)
+    env = registered(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env)
 
 
-def test_gymnasium_env_checker_with_rgb_array_rendering(no_warnings: None) -> None:
+@pytest.mark.parametrize("env_id", ["SnakeAvoid-v0", "SnakeAvoid-v1"])
+def test_gymnasium_env_checker_with_rgb_array_rendering(env_id: str) -> None:
     from gymnasium.utils.env_checker import check_env
 
-    check_env(gym.make("SnakeAvoid-v0", render_mode="rgb_array").unwrapped)
+    env = registered(env_id, render_mode="rgb_array")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env)
 
 
-def test_sb3_env_checker_passes_without_warnings(no_warnings: None) -> None:
+@pytest.mark.parametrize("env_id", ["SnakeAvoid-v0", "SnakeAvoid-v1"])
+def test_sb3_env_checker_passes_without_warnings(env_id: str) -> None:
     from stable_baselines3.common.env_checker import check_env
 
-    check_env(gym.make("SnakeAvoid-v0").unwrapped, warn=True)
+    env = registered(env_id)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env, warn=True)
+
+
+def test_v1_has_six_slots_a_look_ahead_and_the_dense_default() -> None:
+    env = gym.make("SnakeAvoid-v1")
+    assert env.observation_space.shape == (71,) and env.spec is not None and env.spec.max_episode_steps == 400
+    assert env.unwrapped.scenario_family == "dense"
+    assert [f[0] for f in env.unwrapped.observation_fields[:41]] == [
+        f[0] for f in registered("SnakeAvoid-v0").observation_fields
+    ]
 
 
 def test_make_with_module_prefix_in_fresh_process() -> None:
@@ -172,7 +202,7 @@ def test_core_defaults_come_from_the_rust_config() -> None:
     assert CORE_DEFAULTS["dt"] == 0.05 and CORE_DEFAULTS["nominal_w"] == math.pi / 4
     assert CORE_DEFAULTS["torque_limit"] == 10.0 and CORE_DEFAULTS["terminate_on_contact"] is True
     assert CORE_DEFAULTS["reward_clearance_weight"] == 0.0 and CORE_DEFAULTS["clearance_margin"] == 0.3
-    assert len(CORE_DEFAULTS) == 31
+    assert len(CORE_DEFAULTS) == 33 and CORE_DEFAULTS["obstacle_slots"] == 3 and CORE_DEFAULTS["look_ahead"] is None
     for key in CORE_DEFAULTS:  # every key is accepted on its own
         snake_avoid._core.Env({key: CORE_DEFAULTS[key]}, *scenario)
 
@@ -251,6 +281,58 @@ def test_seed_determines_scenario(make_env: Callable[..., gym.Env]) -> None:
     assert scenarios[0] == sample("mixed", np.random.default_rng(1))
 
 
+def reference_dense(rng: np.random.Generator, p: dict[str, Any]) -> Scenario:
+    """The dense family as documented in snake_avoid.scenarios, with the Generator's own calls."""
+    phase = rng.uniform(0.0, 2.0 * math.pi)
+    lo, hi = (int(c) for c in p["count"])
+    count = int(rng.integers(lo, hi + 1)) if hi > lo else lo
+    width = rng.uniform(*p["corridor_width"]) if rng.random() < p["corridor_probability"] else None
+    y, obstacles = rng.uniform(*p["first_y"]), []
+    for _ in range(count):
+        if rng.random() < p["rect_probability"]:
+            size: dict[str, float] = {"width": rng.uniform(*p["rect_width"]), "depth": rng.uniform(*p["rect_depth"])}
+        else:
+            size = {"radius": rng.uniform(*p["circle_radius"])}
+        if width is None:
+            x = rng.uniform(*p["lateral"])
+        else:
+            largest_half = 0.5 * (width - p["min_gap"])
+            if "width" in size:
+                size["width"] = min(size["width"], 2.0 * largest_half)
+            else:
+                size["radius"] = min(size["radius"], largest_half)
+            half = 0.5 * size["width"] if "width" in size else size["radius"]
+            touches = rng.random() < p["wall_probability"]
+            side = -1.0 if rng.random() < 0.5 else 1.0
+            inside = 0.5 * width - half
+            x = side * inside if touches else side * rng.uniform(-inside, max(inside - p["min_gap"], -inside))
+        obstacles.append(Obstacle("rect" if "width" in size else "circle", x, y, **size))
+        y += rng.uniform(*p["spacing"])
+    return Scenario(obstacles=tuple(obstacles), corridor_width=width, phase=phase, family="dense")
+
+
+def test_dense_parameters_draw_what_the_documented_calls_draw() -> None:
+    """With other parameters too (a fixed count, walls always), the core's draws are the
+    reference's, and the module docstring's table gives the core's defaults and bounds."""
+    from snake_avoid import scenarios as sc
+
+    for kwargs in ({"count": [4, 4], "corridor_probability": 1.0, "wall_probability": 0.5}, {"count": [2, 6]}):
+        params = {**sc.DENSE_DEFAULTS, **kwargs}
+        ours, theirs = np.random.default_rng(3), np.random.default_rng(3)
+        for _ in range(50):
+            assert sample("dense", ours, kwargs) == reference_dense(theirs, params)
+    doc = sc.__doc__ or ""
+    for name, (default, lo, hi, is_range) in sc.DENSE_PARAMETERS.items():
+        shown = "[" + ", ".join(f"{v:g}" for v in default) + "]" if is_range else f"{default[0]:g}"
+        allowed = f"[lo, hi] in [{lo:g}, {hi:g}]" if is_range else f"[{lo:g}, {hi:g}]"
+        row = next((line for line in doc.splitlines() if line.startswith(name + " ")), None)
+        assert (
+            row is not None
+            and row.split()[1:] == [*shown.replace(", ", ",").split(), *allowed.split()]
+            or (row is not None and " ".join(row.split()[1:]) == f"{shown} {allowed}")
+        ), (name, row, shown, allowed)
+
+
 def reference_sample(family: str, rng: np.random.Generator) -> Scenario:
     """The scenario distribution of snake_avoid.scenarios written with the Generator's own
     uniform() and integers(), the calls `sample` reproduces through the bit generator."""
@@ -267,6 +349,8 @@ def reference_sample(family: str, rng: np.random.Generator) -> Scenario:
 
     if family == "mixed":
         family = FAMILIES[int(rng.integers(0, 3))]
+    if family == "dense":
+        return reference_dense(rng, sc.DENSE_DEFAULTS)
     phase, width = rng.uniform(0.0, 2.0 * math.pi), None
     if family == "open":
         obstacles = [obstacle(rng.uniform(*sc.OBSTACLE_Y))]

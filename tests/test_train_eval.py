@@ -73,6 +73,10 @@ def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
         "timing.yml",
         "evaluations.npz",
         "best/best_model.zip",
+        "policy/policy.json",
+        "policy/weights.pt",
+        "policy/normalization.npz",
+        "best/policy/policy.json",
         "demos.npz",
         "pretrain.yml",
         "relabelled.npz",
@@ -254,11 +258,40 @@ def test_evaluation_cli_writes_report_plots_videos_and_is_deterministic(trained_
             assert (out / name).stat().st_size > 1000, name
     assert reports[0] == reports[1]
     report = json.loads(reports[0])
-    assert report["scenarios"] == 3
-    for summary in report["policies"].values():
+    assert report["schema_version"] == 1 and report["set"]["count"] == 3 and len(report["set"]["sha256"]) == 64
+    assert (tmp_path / "a" / "timings.json").exists() and "seconds" not in reports[0]
+    for entry in report["policies"].values():
+        summary = entry["summary"]
         lo, hi = summary["success_ci95"]
         assert 0.0 <= lo <= summary["success_rate"] <= hi <= 1.0
+        assert entry["env_id"] == "SnakeAvoid-v0" and len(entry["observation_hash"]) == 64
         assert summary["contact_rate"] + summary["success_rate"] <= 1.0 + 1e-12
+    assert len(report["paired"]) == 3  # every pair of three
+    for pair in report["paired"]:
+        assert pair["both_succeed"] + pair["only_a"] + pair["only_b"] + pair["both_fail"] == 3
+    for episodes in report["episodes"].values():
+        for e in episodes:
+            assert (e["failure"] is None) == e["success"]
+            assert e["success"] or e["failed_link"] in range(10)
+    # A non-empty output folder is refused unless --overwrite.
+    refused = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "snake_avoid.evaluation",
+            "--policies",
+            "no_switch",
+            "--scenarios",
+            str(scenarios),
+            "--out",
+            str(tmp_path / "a"),
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert refused.returncode == 2 and "--overwrite" in refused.stderr
 
 
 def test_benchmark_smoke_run_reports_every_part(tmp_path: Path) -> None:
@@ -342,15 +375,17 @@ def test_tuned_handtuned_constants_record_their_command() -> None:
 
 def test_shipped_policy_acts_in_the_current_env() -> None:
     # The shipped policy must match today's observation layout (it is what evaluation uses).
-    from snake_avoid.evaluation import SHIPPED_POLICY, make_policy
+    from snake_avoid.evaluation import make_policy, policy_env
+    from snake_avoid.policy import SHIPPED, shipped_dir
 
-    meta = json.loads((SHIPPED_POLICY / "meta.json").read_text())
+    meta = json.loads((shipped_dir() / SHIPPED["ppo"] / "meta.json").read_text())
     assert meta["command"].startswith("python -m train.ppo") and meta["commit"]
     policy = make_policy("ppo")
-    env = gym.make("SnakeAvoid-v0")
+    env, env_id, kwargs = policy_env(policy, "SnakeAvoid-v1", {})
+    assert (env_id, kwargs) == ("SnakeAvoid-v0", {})
     episode = run_episode(env, policy, draw_set("open", 1, 4)[0])
     assert episode.steps > 5
-    assert policy.model.observation_space.shape == env.observation_space.shape
+    assert policy.card.obs_dim == env.observation_space.shape[0]
 
 
 def test_main_job_trains_then_prints_the_comparison(tmp_path: Path) -> None:
@@ -368,6 +403,6 @@ def test_main_job_trains_then_prints_the_comparison(tmp_path: Path) -> None:
         "--runs-dir",
         str(tmp_path / "runs"),
     ).stdout
-    for name in ("ppo:" + str(tmp_path / "runs"), "handtuned", "planner", "no_switch", "95% CI"):
+    for name in ("ppo:" + str(tmp_path / "runs"), "handtuned", "planner", "no_switch", "95% CI", "McNemar"):
         assert name in out, name
     assert (tmp_path / "eval" / "report.json").exists()

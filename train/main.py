@@ -13,7 +13,7 @@ from pathlib import Path
 
 import tyro
 
-from snake_avoid.evaluation import DEFAULT_SEED, evaluate, table
+from snake_avoid.evaluation import DEFAULT_SEED, evaluate, paired_table, table
 from snake_avoid.scenarios import draw_set
 from train import ppo
 
@@ -54,7 +54,9 @@ def main(argv: list[str] | None = None) -> None:
     run_dir = ppo.train(ppo_args(args))
     scenarios = draw_set("mixed", args.episodes, DEFAULT_SEED)
     report = evaluate([f"ppo:{run_dir}", "ppo", "handtuned", "planner", "no_switch"], scenarios, args.out)
-    print(table(report))
+    print(table({name: entry["summary"] for name, entry in report["policies"].items()}))
+    print("\npaired (same scenarios):")
+    print(paired_table(report["paired"]))
 
 
 if __name__ == "__main__":

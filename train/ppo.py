@@ -221,6 +221,8 @@ def train(args: Args) -> Path:
                 deterministic=True,
                 best_model_save_path=str(run_dir / "best"),
                 log_path=str(run_dir),
+                run_args=args,
+                run_params=params,
             )
         )
     env_timer.seconds = 0.0
@@ -229,6 +231,7 @@ def train(args: Args) -> Path:
     elapsed = time.perf_counter() - start
     model.save(run_dir / "model.zip")
     venv.save(str(run_dir / "vecnormalize.pkl"))
+    export_policy(model, venv, run_dir / "policy", args, params)
     # Wall time inside the training VecEnv, and inside the periodic evaluation's; env_share is of
     # the whole PPO time, the periodic evaluation included.
     timing.update(
@@ -254,7 +257,6 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     relabelled states saved as run_dir/relabelled.npz). The fits go to run_dir/pretrain.yml."""
     from snake_avoid.baselines import Planner
     from snake_avoid.demonstrations import Demonstrations, collect
-    from snake_avoid.evaluation import PPOPolicy
     from train import bc
 
     block = dict(params["pretrain"])
@@ -286,7 +288,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     aggregate = None
     for r in range(int(dagger.get("rounds", 0))):
         scenarios = training_scenarios(args, params, int(dagger["episodes"]), int(dagger["seed"]) + 1000 * r)
-        learner = PPOPolicy(model, model.get_vec_normalize_env())
+        learner = LivePolicy(model, model.get_vec_normalize_env())
         relabelled.append(
             collect(learner, scenarios, env_kwargs_of(params), expert=Planner(), every=int(dagger["every"]))
         )
@@ -334,14 +336,43 @@ def _synced_eval_callback() -> type:
             best_before = self.best_mean_reward
             result = super()._on_step()
             if self.best_mean_reward > best_before and self.best_model_save_path is not None:
-                self.model.get_vec_normalize_env().save(str(Path(self.best_model_save_path) / "vecnormalize.pkl"))
+                best = Path(self.best_model_save_path)
+                normalizer = self.model.get_vec_normalize_env()
+                normalizer.save(str(best / "vecnormalize.pkl"))
+                export_policy(self.model, normalizer, best / "policy", self.run_args, self.run_params)
             return result
 
     return SyncedEvalCallbackImpl
 
 
-def SyncedEvalCallback(*a: Any, **kw: Any) -> Any:  # noqa: N802 - a class factory
-    return _synced_eval_callback()(*a, **kw)
+def SyncedEvalCallback(*a: Any, run_args: Args, run_params: dict[str, Any], **kw: Any) -> Any:  # noqa: N802
+    """A class factory: the callback, which also exports the best model as a policy folder."""
+    callback = _synced_eval_callback()(*a, **kw)
+    callback.run_args, callback.run_params = run_args, run_params
+    return callback
+
+
+class LivePolicy:
+    """The policy being trained, acting deterministically (for DAgger's relabelled episodes)."""
+
+    def __init__(self, model: Any, normalizer: Any) -> None:
+        self.model, self.normalizer = model, normalizer
+
+    def reset(self, env: Any) -> None:
+        pass
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(self.normalizer.normalize_obs(obs[None]), deterministic=True)
+        return np.asarray(action[0])
+
+
+def export_policy(model: Any, normalizer: Any, folder: Path, args: Args, params: dict[str, Any]) -> None:
+    """The policy folder of `model` (snake_avoid.policy): the env it acts in is the training env
+    without the reward weights, which shape training only."""
+    from snake_avoid.policy import export
+
+    kwargs = {k: v for k, v in env_kwargs_of(params).items() if not k.startswith("reward_") and k != "clearance_margin"}
+    export(model, normalizer, folder, args.env_id, kwargs, seed=args.seed, exp_name=args.exp_name)
 
 
 def _env_timer() -> type:

@@ -1,6 +1,6 @@
 """Tune the hand-tuned switching rule by grid search on training scenarios.
 
-    python -m train.tune_handtuned            # writes train/policies/handtuned.json
+    python -m train.tune_handtuned            # writes envs/snake_avoid/shipped/handtuned.json
 
 The rule (snake_avoid.baselines.HandTuned) switches to a fixed (w, L) when the head is `trigger`
 metres before an obstacle and back to the nominal gait once the tail has passed it. Each grid

@@ -24,17 +24,30 @@ __all__ = [
 __version__ = "0.1.0"
 
 
+#: The arguments SnakeAvoid-v1 is registered with: six obstacle slots, shown from 6 m ahead of
+#: the head, and the dense scenes by default (v0: three slots, no look-ahead limit, `mixed`).
+V1_KWARGS = {"scenario_family": "dense", "obstacle_slots": 6, "look_ahead": 6.0}
+
+
 def register_envs() -> None:
-    """Register SnakeAvoid-v0 with Gymnasium (idempotent)."""
+    """Register SnakeAvoid-v0 and SnakeAvoid-v1 with Gymnasium (idempotent)."""
     from gymnasium.envs.registration import register, registry
 
-    if "SnakeAvoid-v0" in registry:
+    if "SnakeAvoid-v1" in registry:
         return
     register(
         id="SnakeAvoid-v0",
         entry_point="snake_avoid.env:SnakeAvoidEnv",
         vector_entry_point="snake_avoid.vector:SnakeAvoidVectorEnv",
         max_episode_steps=200,
+    )
+    # Dense scenes run up to ~60 m: 400 steps (200 s) leave room for slow robots (speed 0.5).
+    register(
+        id="SnakeAvoid-v1",
+        entry_point="snake_avoid.env:SnakeAvoidEnv",
+        vector_entry_point="snake_avoid.vector:SnakeAvoidVectorEnv",
+        max_episode_steps=400,
+        kwargs=dict(V1_KWARGS),
     )
 
 

@@ -4,7 +4,7 @@
 - `HandTuned`: switch to a fixed (w, L) when the head is a fixed distance before the next
   obstacle, back to the nominal gait once the tail has passed it. Its constants come from
   `python -m train.tune_handtuned` (grid search on training scenarios), recorded in
-  `train/policies/handtuned.json`.
+  `snake_avoid/shipped/handtuned.json`.
 - `Planner`: with full knowledge of the scenario, searches (when to switch, for how long, w, L)
   obstacle by obstacle by simulating candidate plans in the native batch env, and replays the
   best plan. The upper reference of what is achievable; also a source of demonstrations.
@@ -23,22 +23,14 @@ import numpy as np
 
 from snake_avoid import _core
 from snake_avoid.env import SnakeAvoidEnv
+from snake_avoid.policy import shipped_dir
 
 NO_SWITCH = np.array([0.0, 0.0, -1.0], dtype=np.float32)
 
 
-def repo_file(relative: str) -> Path:
-    """A file of the repository checkout (train/policies/...): looked up in the working directory
-    first, then beside the package's source tree (editable installs)."""
-    for root in (Path.cwd(), Path(__file__).resolve().parents[2]):
-        if (root / relative).exists():
-            return root / relative
-    return Path.cwd() / relative
-
-
-HANDTUNED_FILE = repo_file("train/policies/handtuned.json")
-#: Constants used when the tuned file is not available (the values the tuning script chose).
-HANDTUNED_DEFAULT = {"w": 0.9, "L": 2.5, "trigger": 2.0}
+#: The hand-tuned rule's constants, chosen by `python -m train.tune_handtuned` (installed with the
+#: package; the one source of them).
+HANDTUNED_FILE = shipped_dir() / "handtuned.json"
 
 
 class Policy(Protocol):
@@ -66,17 +58,18 @@ class HandTuned:
     """Switch to (w, L) when the head is `trigger` m before an obstacle's near edge; switch back
     to the nominal gait once the tail has passed the obstacle's far edge."""
 
-    w: float = HANDTUNED_DEFAULT["w"]
-    L: float = HANDTUNED_DEFAULT["L"]
-    trigger: float = HANDTUNED_DEFAULT["trigger"]
+    w: float
+    L: float
+    trigger: float
     name: str = "handtuned"
 
     @staticmethod
     def tuned(path: Path = HANDTUNED_FILE) -> HandTuned:
-        if path.exists():
-            c = json.loads(path.read_text())["constants"]
-            return HandTuned(w=c["w"], L=c["L"], trigger=c["trigger"])
-        return HandTuned()
+        """The rule with the tuned constants of `path` (a missing file is an error)."""
+        if not path.is_file():
+            raise FileNotFoundError(f"no hand-tuned constants at {path}: run `python -m train.tune_handtuned`")
+        c = json.loads(path.read_text())["constants"]
+        return HandTuned(w=float(c["w"]), L=float(c["L"]), trigger=float(c["trigger"]))
 
     def reset(self, env: SnakeAvoidEnv) -> None:
         self._env = env
@@ -123,6 +116,9 @@ class Planner:
     candidate from the episode start in the native batch env. Deterministic for a scenario."""
 
     name = "planner"
+    #: Bumped whenever a change could change any plan: the reference planner's results are
+    #: cached and reported under its version (with its budget).
+    VERSION = 1
 
     def __init__(self, budget: PlannerBudget | None = None, num_threads: int = 2) -> None:
         self.budget = budget or PlannerBudget()

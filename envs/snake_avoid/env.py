@@ -9,20 +9,31 @@ import numpy as np
 from gymnasium import spaces
 
 from snake_avoid import _core
-from snake_avoid.scenarios import FAMILIES, Scenario, sample
+from snake_avoid.scenarios import Scenario, sample
 
 #: Constructor arguments passed to the Rust core, with their defaults (units in the docstring).
 CORE_DEFAULTS: dict[str, Any] = _core.env_defaults()
 
-OBSERVATION_FIELDS: list[tuple[str, float, float, str]] = [tuple(f) for f in _core.observation_fields()]  # type: ignore[misc]
+Field = tuple[str, float, float, str]
+
+
+def observation_fields(obstacle_slots: int = CORE_DEFAULTS["obstacle_slots"]) -> list[Field]:
+    """(name, low, high, unit) of every observation entry with `obstacle_slots` slots (the core's)."""
+    return [(str(n), float(lo), float(hi), str(u)) for n, lo, hi, u in _core.observation_fields(obstacle_slots)]
+
+
+#: SnakeAvoid-v0's observation entries (3 obstacle slots).
+OBSERVATION_FIELDS: list[Field] = observation_fields()
 OBS_LOW = np.array([f[1] for f in OBSERVATION_FIELDS], dtype=np.float32)
 OBS_HIGH = np.array([f[2] for f in OBSERVATION_FIELDS], dtype=np.float32)
 ACTION_DIM = 3
 RESET_OPTION_KEYS = ("scenario",)
 
 
-def observation_space() -> spaces.Box:
-    return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+def observation_space(fields: list[Field] = OBSERVATION_FIELDS) -> spaces.Box:
+    low = np.array([f[1] for f in fields], dtype=np.float32)
+    high = np.array([f[2] for f in fields], dtype=np.float32)
+    return spaces.Box(low, high, dtype=np.float32)
 
 
 def action_space() -> spaces.Box:
@@ -45,12 +56,6 @@ def check_action(action: Any) -> tuple[float, float, float]:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"invalid action = {a.tolist()}: allowed finite values (clipped to [-1, 1])")
     return float(a[0]), float(a[1]), float(a[2])
-
-
-def check_family(family: str) -> str:
-    if family not in FAMILIES:
-        raise _core.InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
-    return family
 
 
 class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -151,18 +156,27 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
 
-    def __init__(self, scenario_family: str = "mixed", render_mode: str | None = None, **kwargs: Any) -> None:
+    def __init__(
+        self,
+        scenario_family: str = "mixed",
+        render_mode: str | None = None,
+        scenario_kwargs: dict[str, Any] | None = None,
+        **kwargs: Any,
+    ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise _core.InvalidParameterError(
                 f"invalid render_mode = {render_mode!r}: allowed {self.metadata['render_modes']} or None"
             )
         self._kwargs = dict(kwargs)
-        self.scenario_family = check_family(scenario_family)
+        self.scenario_family = scenario_family
+        self.scenario_kwargs = dict(scenario_kwargs or {})
         self.render_mode = render_mode
         self._config = core_config(kwargs)
-        self.observation_space = observation_space()
+        # The core checks the family and its parameters as it draws.
+        first = sample(self.scenario_family, np.random.default_rng(0), self.scenario_kwargs)
+        self._observation_fields = observation_fields(self._config["obstacle_slots"])
+        self.observation_space = observation_space(self._observation_fields)
         self.action_space = action_space()
-        first = sample(self.scenario_family, np.random.default_rng(0))
         self._core = _core.Env(self._config, *first.core())
         self.scenario: Scenario = first
         self._actions: list[tuple[float, float, float]] = []
@@ -172,6 +186,11 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     def dt(self) -> float:
         """Simulated seconds per env step."""
         return float(self._core.dt)
+
+    @property
+    def observation_fields(self) -> list[tuple[str, float, float, str]]:
+        """(name, low, high, unit) of every observation entry, in order."""
+        return self._observation_fields
 
     @property
     def core(self) -> Any:
@@ -195,7 +214,7 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         if "scenario" in options:
             scenario = Scenario.from_dict(options["scenario"])
         else:
-            scenario = sample(self.scenario_family, self.np_random)
+            scenario = sample(self.scenario_family, self.np_random, self.scenario_kwargs)
         obs = self._core.reset(*scenario.core())
         self.scenario = scenario
         self._actions = []
@@ -243,6 +262,7 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     def __getstate__(self) -> dict[str, Any]:
         return {
             "scenario_family": self.scenario_family,
+            "scenario_kwargs": self.scenario_kwargs,
             "render_mode": self.render_mode,
             "kwargs": self._kwargs,
             "scenario": self.scenario.to_dict(),
@@ -251,7 +271,9 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(state["scenario_family"], state["render_mode"], **state["kwargs"])  # type: ignore[misc]
+        self.__init__(  # type: ignore[misc]
+            state["scenario_family"], state["render_mode"], state.get("scenario_kwargs"), **state["kwargs"]
+        )
         self.reset(options={"scenario": state["scenario"]})
         self.np_random.bit_generator.state = state["rng_state"]
         for a in state["actions"]:

@@ -1,84 +1,136 @@
-"""Compare policies on a scenario set: success (with a 95% Wilson interval), contact, clearance,
-detour, energy and time to pass; a printed table, a JSON report, plots and videos.
+"""Compare trace designers on one scenario set: success with its 95% Wilson interval, contact,
+clearance, detour, energy and time to pass, per family; paired comparisons of every two
+designers (the exact McNemar test); which obstacle and which link each failure hit.
 
-    python -m snake_avoid.evaluation --policies ppo handtuned planner no_switch \\
-        --family mixed --episodes 100 --seed 20261213 --out eval_out
-    python -m snake_avoid.evaluation --policies ppo:runs/<run> --scenarios set.json
+    python -m snake_avoid.evaluation --set dense --policies ppo handtuned planner no_switch
+    python -m snake_avoid.evaluation --family mixed --episodes 100 --seed 20261213 --out eval_out
+    python -m snake_avoid.evaluation --set narrow --env n=12 l=0.4 speed=1.3 --policies planner
+    python -m snake_avoid.evaluation --scenarios set.json --policies ppo:runs/<run>/policy
 
-Policies: `no_switch`, `handtuned`, `planner` (see snake_avoid.baselines), `ppo` (the shipped
-policy in train/policies/ppo) or `ppo:PATH` (a run folder or a model .zip with its
-vecnormalize.pkl beside it). The same command gives the same report.
+Policies: `no_switch`, `handtuned`, `planner` (snake_avoid.baselines), `ppo` (the shipped
+policy) or `ppo:FOLDER` (a policy folder, see snake_avoid.policy). A learned policy acts in the
+env its folder names (env id and kwargs, then `--env` on top), and is refused if its
+observation layout differs from that env's; the rule baselines act in `--env-id`. All see the
+same scenarios, passed at reset.
+
+Writes to `--out` (refused if not empty, unless `--overwrite`): `report.json` (schema below, the
+same bytes for the same evaluation), `timings.json` (wall times, which vary), `trajectories.png`
+and `success_vs_size.png`, and GIFs of the first `--videos` episodes. The planner's episodes are
+cached per (set, env, planner version), so a full table does not re-run it.
+
+report.json, schema_version 1:
+    schema_version, package_version,
+    set: {name, role, family, kwargs, seed, count, sha256} (or {file, count, sha256}),
+    env: {id, overrides} of the baselines' env,
+    policies: {name: {env_id, env_kwargs, observation_hash, summary, families: {family: summary}}},
+    paired: [{a, b, both_succeed, only_a, only_b, both_fail, mcnemar_p}] for every pair,
+    episodes: {name: [{scenario, family, obstacles, corridor, success, failure, failed_obstacle,
+               failed_link, min_clearance, ...}]}
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import itertools
 import json
-import math
-import pickle
+import os
+import sys
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-import snake_avoid  # noqa: F401  (registers SnakeAvoid-v0)
+import snake_avoid
 from snake_avoid import baselines
+from snake_avoid._core import InvalidParameterError
 from snake_avoid.env import SnakeAvoidEnv
+from snake_avoid.policy import SHIPPED, MlpPolicy, env_observation_hash, shipped_dir
 from snake_avoid.scenarios import FAMILIES, Scenario, draw_set, load
+from snake_avoid.sets import SETS, build, digest
+from snake_avoid.statistics import paired, wilson
 
-SHIPPED_POLICY = baselines.repo_file("train/policies/ppo")
-#: Held-out evaluation seed: never used for training (seeds 1..16 + resets) or tuning (123).
+SCHEMA_VERSION = 1
+#: The env the rule baselines act in (and where an ad hoc draw's scenarios come from).
+DEFAULT_ENV_ID = "SnakeAvoid-v0"
+#: Held-out seed of an ad hoc draw: never used for training (seeds 1..16 + resets) or tuning (123).
 DEFAULT_SEED = 20261213
+DEFAULT_POLICIES = ("ppo", "handtuned", "planner", "no_switch")
+
+__all__ = ["Episode", "evaluate", "main", "parse_env_kwargs", "run_episode", "summarise", "table", "wilson"]
 
 
-class PPOPolicy:
-    """A stable-baselines3 PPO model with its observation normalisation (a VecNormalize), acting
-    deterministically."""
+def parse_env_kwargs(items: Sequence[str]) -> dict[str, Any]:
+    """`["n=12", "l=0.4", "terminate_on_contact=false"]` -> {"n": 12, "l": 0.4, ...}: each value
+    read as JSON (numbers, true/false, null, lists), else kept as a string. The env checks them."""
+    kwargs: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.isidentifier():
+            raise InvalidParameterError(f"invalid --env item {item!r}: allowed KEY=VALUE")
+        try:
+            kwargs[key] = json.loads(text)
+        except ValueError:
+            kwargs[key] = text
+    return kwargs
 
-    def __init__(self, model: Any, normalizer: Any, name: str = "ppo") -> None:
-        self.model, self.normalizer, self.name = model, normalizer, name
 
-    @staticmethod
-    def load(path: Path, name: str = "ppo") -> PPOPolicy:
-        """From a model.zip with vecnormalize.pkl beside it (or one folder up), or a run folder
-        (its best model if there is one)."""
-        from stable_baselines3 import PPO
-
-        path = Path(path)
-        folder = path if path.is_dir() else path.parent
-        if path.is_dir():
-            best = path / "best" / "best_model.zip"
-            path = best if best.exists() else path / "model.zip"
-            folder = path.parent
-        stats = folder / "vecnormalize.pkl"
-        if not stats.exists():
-            stats = folder.parent / "vecnormalize.pkl"
-        with open(stats, "rb") as f:
-            normalizer = pickle.load(f)
-        return PPOPolicy(PPO.load(path, device="cpu"), normalizer, name)
-
-    def reset(self, env: SnakeAvoidEnv) -> None:
-        pass
-
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(self.normalizer.normalize_obs(obs[None]), deterministic=True)
-        return np.asarray(action[0])
+def policy_folder(path: Path) -> Path:
+    """A policy folder, or a training run folder's: its best model's if the periodic evaluation
+    kept one, else its final model's."""
+    for candidate in (path, path / "best" / "policy", path / "policy"):
+        if (candidate / "policy.json").is_file():
+            return candidate
+    return path  # MlpPolicy.load names what is missing
 
 
 def make_policy(spec: str) -> Any:
-    if spec == "ppo":
-        return PPOPolicy.load(SHIPPED_POLICY, "ppo")
+    """A designer by its spec (see the module docstring)."""
+    if spec in SHIPPED:
+        return MlpPolicy.load(shipped_dir() / SHIPPED[spec], spec)
     if spec.startswith("ppo:"):
-        return PPOPolicy.load(Path(spec[4:]), spec)
+        return MlpPolicy.load(policy_folder(Path(spec[4:])), spec)
     return baselines.make(spec)
+
+
+def policy_env(policy: Any, env_id: str, overrides: dict[str, Any]) -> tuple[gym.Env[Any, Any], str, dict[str, Any]]:
+    """The env `policy` acts in: its folder's env (with `overrides`), checked against its
+    observation layout; the baselines' env for a rule."""
+    card = getattr(policy, "card", None)
+    if card is None:
+        return gym.make(env_id, **overrides), env_id, dict(overrides)
+    kwargs = {**card.env_kwargs, **overrides}
+    env = gym.make(card.env_id, **kwargs)
+    got = env_observation_hash(env)
+    if got != card.observation_hash:
+        env.close()
+        raise InvalidParameterError(
+            f"policy {policy.name} was trained on an observation layout that {card.env_id} with {kwargs} does not "
+            f"give (layout hash {card.observation_hash[:12]} in its policy.json, the env's {got[:12]}): evaluate it "
+            f"in its own env, or retrain it"
+        )
+    return env, card.env_id, kwargs
 
 
 @dataclass
 class Episode:
+    """One designer on one scenario."""
+
+    scenario: int
+    family: str
+    obstacles: int
+    corridor: bool
     success: bool
+    #: None, "contact", "numerical" or "timeout".
+    failure: str | None
+    #: Index of the obstacle (in the scenario's order by y) or "left_wall"/"right_wall" nearest to
+    #: the body where a failed episode ended, and the link (1 = head) nearest to it.
+    failed_obstacle: int | str | None
+    failed_link: int | None
     contact: bool
     numerical_failure: bool
     min_clearance: float
@@ -88,15 +140,24 @@ class Episode:
     energy_per_metre: float
     time_to_pass: float | None
     steps: int
-    head_path: list[list[float]] = field(repr=False)
+    switches: int
+    head_path: list[list[float]] = field(repr=False, default_factory=list)
+
+    def record(self) -> dict[str, Any]:
+        """The report's record (no path)."""
+        d = asdict(self)
+        del d["head_path"]
+        return d
 
 
-def run_episode(env: gym.Env, policy: Any, scenario: Scenario, frames: list[np.ndarray] | None = None) -> Episode:
+def run_episode(
+    env: gym.Env[Any, Any], policy: Any, scenario: Scenario, frames: list[np.ndarray] | None = None, index: int = 0
+) -> Episode:
     obs, _ = env.reset(options={"scenario": scenario.to_dict()})
     core_env: SnakeAvoidEnv = env.unwrapped  # type: ignore[assignment]
     policy.reset(core_env)
     head = [list(core_env.core.head)]
-    contact = False
+    contact = truncated = False
     while True:
         obs, _, terminated, truncated, info = env.step(policy.act(obs))
         head.append(list(core_env.core.head))
@@ -107,8 +168,20 @@ def run_episode(env: gym.Env, policy: Any, scenario: Scenario, frames: list[np.n
             break
     s = core_env.core.stats()
     progress = max(s["progress"], 1e-9)
+    success = bool(s["success"])
+    failure = None
+    if not success:
+        failure = "numerical" if s["numerical_failure"] else "contact" if contact else "timeout"
+    nearest_obstacle, nearest_link = (None, None) if success else core_env.core.nearest_contact()
     return Episode(
-        success=bool(s["success"]),
+        scenario=index,
+        family=scenario.family,
+        obstacles=len(scenario.obstacles),
+        corridor=scenario.corridor_width is not None,
+        success=success,
+        failure=failure,
+        failed_obstacle=nearest_obstacle,
+        failed_link=nearest_link,
         contact=contact,
         numerical_failure=bool(s["numerical_failure"]),
         min_clearance=float(s["min_clearance"]),
@@ -116,64 +189,73 @@ def run_episode(env: gym.Env, policy: Any, scenario: Scenario, frames: list[np.n
         mean_axis_offset=float(s["axis_offset_integral"] / max(core_env.core.eta, 1e-9)),
         extra_path=float(s["extra_path"]),
         energy_per_metre=float(s["energy"] / progress),
-        time_to_pass=float(s["time"]) if s["success"] else None,
+        time_to_pass=float(s["time"]) if success else None,
         steps=int(s["steps"]),
+        switches=int(s["switches"]),
         head_path=head,
     )
-
-
-def wilson(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95% Wilson score interval of a binomial proportion."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = successes / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def summarise(episodes: Sequence[Episode]) -> dict[str, Any]:
     n = len(episodes)
     wins = sum(e.success for e in episodes)
     times = [e.time_to_pass for e in episodes if e.time_to_pass is not None]
+
+    def mean(key: str) -> float:
+        return float(np.mean([getattr(e, key) for e in episodes]))
+
     return {
         "episodes": n,
+        "successes": wins,
         "success_rate": wins / n,
         "success_ci95": list(wilson(wins, n)),
-        "failure_rate": 1 - wins / n,
         "contact_rate": sum(e.contact for e in episodes) / n,
+        "timeout_rate": sum(e.failure == "timeout" for e in episodes) / n,
         "numerical_failure_rate": sum(e.numerical_failure for e in episodes) / n,
-        "mean_min_clearance": float(np.mean([e.min_clearance for e in episodes])),
-        "worst_min_clearance": float(np.min([e.min_clearance for e in episodes])),
-        "mean_max_axis_offset": float(np.mean([e.max_axis_offset for e in episodes])),
-        "mean_axis_offset": float(np.mean([e.mean_axis_offset for e in episodes])),
-        "mean_extra_path": float(np.mean([e.extra_path for e in episodes])),
-        "energy_per_metre": float(np.mean([e.energy_per_metre for e in episodes])),
+        "mean_min_clearance": mean("min_clearance"),
+        "mean_max_axis_offset": mean("max_axis_offset"),
+        "mean_axis_offset": mean("mean_axis_offset"),
+        "mean_extra_path": mean("extra_path"),
+        "energy_per_metre": mean("energy_per_metre"),
         "mean_time_to_pass": float(np.mean(times)) if times else None,
+        "mean_switches": mean("switches"),
     }
 
 
-#: (header, report key) of the printed table; None is the policy name.
-COLUMNS = [
-    ("policy", None),
-    ("success", "success_rate"),
-    ("95% CI", "success_ci95"),
-    ("contact", "contact_rate"),
-    ("clear[m]", "mean_min_clearance"),
-    ("worst[m]", "worst_min_clearance"),
-    ("axis[m]", "mean_max_axis_offset"),
-    ("xpath[m]", "mean_extra_path"),
-    ("J/m", "energy_per_metre"),
-    ("t_pass", "mean_time_to_pass"),
+def by_family(episodes: Sequence[Episode]) -> dict[str, dict[str, Any]]:
+    """Summaries per family, and for sets of several obstacle counts per count too."""
+    groups: dict[str, list[Episode]] = {}
+    for e in episodes:
+        groups.setdefault(e.family, []).append(e)
+    if len({e.obstacles for e in episodes}) > 1:
+        for e in episodes:
+            groups.setdefault(f"{e.obstacles}_obstacles", []).append(e)
+        for e in episodes:
+            groups.setdefault("with_walls" if e.corridor else "open_field", []).append(e)
+    return {k: summarise(v) for k, v in sorted(groups.items())}
+
+
+#: (header, report key, meaning) of the printed table; None is the policy name.
+COLUMNS: list[tuple[str, str | None, str]] = [
+    ("policy", None, "the designer"),
+    ("success", "success_rate", "share of scenarios passed without contact"),
+    ("95% CI", "success_ci95", "Wilson interval of the success rate"),
+    ("contact", "contact_rate", "share of episodes ended by a contact"),
+    ("clear[m]", "mean_min_clearance", "mean of each episode's smallest gap to obstacles and walls"),
+    ("axis[m]", "mean_max_axis_offset", "mean of each episode's largest trace-axis offset (detour)"),
+    ("xpath[m]", "mean_extra_path", "mean path beyond the nominal gait's for the same progress"),
+    ("J/m", "energy_per_metre", "joint work per metre of progress"),
+    ("t_pass", "mean_time_to_pass", "mean time until the whole body has passed (successes)"),
 ]
 
 
-def table(report: dict[str, dict[str, Any]]) -> str:
-    width = max(9, *(len(k) for k in report))
-    lines = ["  ".join(h.ljust(width) if key is None else h.rjust(11) for h, key in COLUMNS)]
-    for name, s in report.items():
+def table(summaries: dict[str, dict[str, Any]]) -> str:
+    """The printed table of {policy: summary}."""
+    width = max(9, *(len(k) for k in summaries))
+    lines = ["  ".join(h.ljust(width) if key is None else h.rjust(11) for h, key, _ in COLUMNS)]
+    for name, s in summaries.items():
         cells = []
-        for _, key in COLUMNS:
+        for _, key, _ in COLUMNS:
             if key is None:
                 cells.append(name.ljust(width))
             elif key == "success_ci95":
@@ -189,6 +271,142 @@ def table(report: dict[str, dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def paired_table(pairs: Sequence[dict[str, Any]]) -> str:
+    lines = [f"{'a':>12} {'b':>12} {'both':>6} {'only a':>7} {'only b':>7} {'neither':>8} {'McNemar p':>10}"]
+    for p in pairs:
+        lines.append(
+            f"{p['a'][:12]:>12} {p['b'][:12]:>12} {p['both_succeed']:>6} {p['only_a']:>7} {p['only_b']:>7} "
+            f"{p['both_fail']:>8} {p['mcnemar_p']:>10.4f}"
+        )
+    return "\n".join(lines)
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("SNAKE_AVOID_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "snake_avoid"
+    )
+    return Path(root)
+
+
+def planner_cache_key(set_sha256: str, env_id: str, env_kwargs: dict[str, Any], planner: Any) -> str:
+    """Key of the planner's episodes on a set: the set, the env and the planner's version and
+    budget."""
+    text = json.dumps(
+        {
+            "set": set_sha256,
+            "env": [env_id, env_kwargs],
+            "planner": [planner.VERSION, asdict(planner.budget)],
+            "package": snake_avoid.__version__,
+        },
+        sort_keys=True,
+    )
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def progress(items: Sequence[Any], label: str) -> Any:
+    """A progress bar on a terminal; the plain sequence elsewhere."""
+    if not sys.stderr.isatty():
+        return items
+    from tqdm import tqdm
+
+    return tqdm(items, desc=label, leave=False, unit="ep")
+
+
+def run_policy(
+    spec: str,
+    scenarios: Sequence[Scenario],
+    env_id: str,
+    overrides: dict[str, Any],
+    set_sha256: str | None,
+    out: Path | None = None,
+    videos: int = 0,
+    use_cache: bool = True,
+) -> tuple[dict[str, Any], list[Episode]]:
+    """One designer on every scenario: (its env entry of the report, its episodes)."""
+    policy = make_policy(spec)
+    env, policy_env_id, kwargs = policy_env(policy, env_id, overrides)
+    entry = {"env_id": policy_env_id, "env_kwargs": kwargs, "observation_hash": env_observation_hash(env)}
+    cache = None
+    if use_cache and isinstance(policy, baselines.Planner) and set_sha256 is not None and videos == 0:
+        cache = cache_dir() / "planner" / f"{planner_cache_key(set_sha256, policy_env_id, kwargs, policy)}.json"
+        if cache.is_file():
+            env.close()
+            return entry, [Episode(**r) for r in json.loads(cache.read_text())]
+    episodes = []
+    for i, scenario in enumerate(progress(scenarios, spec)):
+        frames: list[np.ndarray] | None = [] if (out is not None and i < videos) else None
+        episodes.append(run_episode(env, policy, scenario, frames, index=i))
+        if frames:
+            import imageio.v2 as imageio
+
+            assert out is not None
+            (out / "videos").mkdir(parents=True, exist_ok=True)
+            gif = out / "videos" / f"{spec.replace(':', '_').replace('/', '_')}_{i}.gif"
+            fps = env.metadata.get("render_fps", 20)
+            imageio.mimsave(gif, frames, duration=1000 / fps, loop=0)  # type: ignore[arg-type]
+    env.close()
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache.with_suffix(".tmp")
+        tmp.write_text(json.dumps([{**e.record(), "head_path": []} for e in episodes]))
+        tmp.replace(cache)
+    return entry, episodes
+
+
+def evaluate(
+    policy_specs: Sequence[str],
+    scenarios: Sequence[Scenario],
+    out: Path | None,
+    videos: int = 0,
+    verbose: bool = True,
+    set_spec: dict[str, Any] | None = None,
+    env_id: str = DEFAULT_ENV_ID,
+    env_overrides: dict[str, Any] | None = None,
+    use_cache: bool = True,
+) -> dict[str, Any]:
+    """Run every designer on `scenarios`; the report (written to `out` with the plots if given)."""
+    overrides = dict(env_overrides or {})
+    set_spec = dict(set_spec or {"count": len(scenarios), "sha256": digest(scenarios)})
+    results: dict[str, list[Episode]] = {}
+    policies: dict[str, Any] = {}
+    timings: dict[str, float] = {}
+    for spec in policy_specs:
+        start = time.perf_counter()
+        entry, episodes = run_policy(spec, scenarios, env_id, overrides, set_spec.get("sha256"), out, videos, use_cache)
+        timings[spec] = time.perf_counter() - start
+        results[spec] = episodes
+        policies[spec] = {**entry, "summary": summarise(episodes), "families": by_family(episodes)}
+        if verbose:
+            s = policies[spec]["summary"]
+            print(f"  {spec}: {s['success_rate']:.1%} success on {s['episodes']} scenarios", flush=True)
+    pairs = [
+        paired(a, [e.success for e in results[a]], b, [e.success for e in results[b]]).to_dict()
+        for a, b in itertools.combinations(policy_specs, 2)
+    ]
+    report = {
+        "schema_version": SCHEMA_VERSION,
+        "package_version": snake_avoid.__version__,
+        "set": set_spec,
+        "env": {"id": env_id, "overrides": overrides},
+        "policies": policies,
+        "paired": pairs,
+        "episodes": {k: [e.record() for e in v] for k, v in results.items()},
+    }
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        write_atomic(out / "report.json", json.dumps(report, indent=1, sort_keys=True) + "\n")
+        write_atomic(out / "timings.json", json.dumps({"seconds": timings}, indent=1) + "\n")
+        plot(out, scenarios, results)
+    return report
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write `path` whole or not at all (a reader never sees half a report)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+
+
 def plot(out: Path, scenarios: Sequence[Scenario], results: dict[str, list[Episode]]) -> None:
     import matplotlib
 
@@ -197,11 +415,11 @@ def plot(out: Path, scenarios: Sequence[Scenario], results: dict[str, list[Episo
     from matplotlib.patches import Circle, Rectangle
 
     shown = []
-    for fam in FAMILIES:
+    for fam in sorted({s.family for s in scenarios}):
         idx = next((i for i, s in enumerate(scenarios) if s.family == fam), None)
         if idx is not None:
             shown.append(idx)
-    shown = shown or [0]
+    shown = shown[:4] or [0]
     fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 7), squeeze=False)
     for ax, i in zip(axes[0], shown, strict=True):
         sc = scenarios[i]
@@ -217,8 +435,9 @@ def plot(out: Path, scenarios: Sequence[Scenario], results: dict[str, list[Episo
             for side in (-1, 1):
                 ax.axvline(side * sc.corridor_width / 2, color="k", lw=3)
         for name, eps in results.items():
-            path = np.array(eps[i].head_path)
-            ax.plot(path[:, 0], path[:, 1], lw=1.3, label=f"{name} ({'ok' if eps[i].success else 'fail'})")
+            path = np.array(eps[i].head_path) if eps[i].head_path else np.zeros((0, 2))
+            if len(path):
+                ax.plot(path[:, 0], path[:, 1], lw=1.3, label=f"{name} ({'ok' if eps[i].success else 'fail'})")
         ax.set_title(f"scenario {i} ({sc.family})")
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
@@ -246,68 +465,69 @@ def plot(out: Path, scenarios: Sequence[Scenario], results: dict[str, list[Episo
     plt.close(fig)
 
 
-def evaluate_policy_on(policy: Any, scenarios: Sequence[Scenario]) -> dict[str, Any]:
+def evaluate_policy_on(policy: Any, scenarios: Sequence[Scenario], env_id: str = DEFAULT_ENV_ID) -> dict[str, Any]:
     """Summary of one policy object on `scenarios` (no files written)."""
-    env = gym.make("SnakeAvoid-v0")
-    summary = summarise([run_episode(env, policy, sc) for sc in scenarios])
+    env = gym.make(env_id)
+    summary = summarise([run_episode(env, policy, sc, index=i) for i, sc in enumerate(scenarios)])
     env.close()
     return summary
 
 
-def evaluate(
-    policy_specs: Sequence[str], scenarios: Sequence[Scenario], out: Path | None, videos: int = 0, verbose: bool = True
-) -> dict[str, Any]:
-    env = gym.make("SnakeAvoid-v0")
-    results: dict[str, list[Episode]] = {}
-    report: dict[str, Any] = {}
-    for spec in policy_specs:
-        policy = make_policy(spec)
-        eps = []
-        for i, sc in enumerate(scenarios):
-            frames: list[np.ndarray] | None = [] if (out is not None and i < videos) else None
-            eps.append(run_episode(env, policy, sc, frames))
-            if frames:
-                import imageio.v2 as imageio
-
-                assert out is not None
-                (out / "videos").mkdir(parents=True, exist_ok=True)
-                gif = out / "videos" / f"{spec.replace(':', '_').replace('/', '_')}_{i}.gif"
-                imageio.mimsave(gif, frames, duration=0.05, loop=0)  # type: ignore[arg-type]
-        results[spec] = eps
-        report[spec] = summarise(eps)
-        if verbose:
-            print(f"  {spec}: {report[spec]['success_rate']:.1%} success on {len(eps)} scenarios", flush=True)
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
-        payload = {
-            "scenarios": len(scenarios),
-            "policies": report,
-            "episodes": {k: [{**e.__dict__, "head_path": None} for e in v] for k, v in results.items()},
-        }
-        (out / "report.json").write_text(json.dumps(payload, indent=1))
-        plot(out, scenarios, results)
-    env.close()
-    return report
-
-
 def main(argv: list[str] | None = None) -> None:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument(
-        "--policies", nargs="+", default=["ppo", "handtuned", "planner", "no_switch"], help="policies to compare"
+    p = argparse.ArgumentParser(
+        prog="python -m snake_avoid.evaluation",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--family", default="mixed", choices=FAMILIES, help="scenario family of a seeded draw")
-    p.add_argument("--episodes", type=int, default=100, help="scenarios in a seeded draw")
-    p.add_argument(
-        "--seed", type=int, default=DEFAULT_SEED, help="seed of the draw (held out from training and tuning)"
-    )
-    p.add_argument("--scenarios", type=Path, default=None, help="JSON file of scenarios (instead of a draw)")
-    p.add_argument("--out", type=Path, default=Path("eval_out"), help="folder for report.json, plots and videos")
-    p.add_argument("--videos", type=int, default=0, help="record GIFs of the first K episodes of every policy")
+    p.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES), help="designers to compare")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--set", choices=sorted(SETS), default=None, help="a frozen set (snake_avoid.sets)")
+    source.add_argument("--scenarios", type=Path, default=None, help="JSON file of scenarios")
+    p.add_argument("--family", default="mixed", choices=FAMILIES, help="family of an ad hoc seeded draw")
+    p.add_argument("--family-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="the dense family's parameters")
+    p.add_argument("--episodes", type=int, default=100, help="scenarios of an ad hoc draw")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of an ad hoc draw")
+    p.add_argument("--env-id", default=DEFAULT_ENV_ID, help="the env of the rule baselines")
+    p.add_argument("--env", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments for every designer")
+    p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder")
+    p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out")
+    p.add_argument("--videos", type=int, default=0, help="record GIFs of the first K episodes of every designer")
+    p.add_argument("--no-cache", action="store_true", help="re-run the planner even if its episodes are cached")
     args = p.parse_args(argv)
-    scenarios = load(args.scenarios) if args.scenarios else draw_set(args.family, args.episodes, args.seed)
-    report = evaluate(args.policies, scenarios, args.out, args.videos)
-    print(table(report))
-    print(f"wrote {args.out}/report.json, trajectories.png, success_vs_size.png")
+    if args.out.exists() and any(args.out.iterdir()) and not args.overwrite:
+        p.error(f"--out {args.out} is not empty: pass --overwrite to replace its files, or another folder")
+    if args.episodes < 1:
+        p.error(f"--episodes {args.episodes}: allowed >= 1")
+    if args.set is not None:
+        scenarios, set_spec = build(args.set), SETS[args.set].spec()
+    elif args.scenarios is not None:
+        scenarios = load(args.scenarios)
+        set_spec = {"file": str(args.scenarios), "count": len(scenarios), "sha256": digest(scenarios)}
+    else:
+        family_kwargs = parse_env_kwargs(args.family_kwargs)
+        scenarios = draw_set(args.family, args.episodes, args.seed, family_kwargs)
+        set_spec = {
+            "family": args.family,
+            "kwargs": family_kwargs,
+            "seed": args.seed,
+            "count": args.episodes,
+            "sha256": digest(scenarios),
+        }
+    report = evaluate(
+        args.policies,
+        scenarios,
+        args.out,
+        args.videos,
+        set_spec=set_spec,
+        env_id=args.env_id,
+        env_overrides=parse_env_kwargs(args.env),
+        use_cache=not args.no_cache,
+    )
+    print(table({k: v["summary"] for k, v in report["policies"].items()}))
+    if report["paired"]:
+        print("\npaired (same scenarios):")
+        print(paired_table(report["paired"]))
+    print(f"\nwrote {args.out}/report.json, timings.json, trajectories.png, success_vs_size.png")
 
 
 if __name__ == "__main__":

@@ -18,10 +18,38 @@ corridor   walls at x = +-W/2, W in [3.4, 4.2] m, and one obstacle as in `open` 
            x restricted so that it lies inside the corridor
 slalom     three obstacles as in `open`, the first at y in [6, 8] m, then spaced
            [4.5, 6.5] m apart along y
-mixed      one of the three families above, chosen uniformly
+mixed      one of the three families above, chosen uniformly (SnakeAvoid-v0's default)
+dense      the scenes users build (SnakeAvoid-v1's default): `count` obstacles, the first
+           at y in `first_y`, then `spacing` apart; walls with probability
+           `corridor_probability`, W in `corridor_width`; rectangles with probability
+           `rect_probability` (width `rect_width`, depth `rect_depth`), else circles
+           (radius `circle_radius`); in an open field x in `lateral`; in a corridor inside
+           the walls, touching one with probability `wall_probability`, and capped in size
+           so that a gap of `min_gap` stays open beside each. Defaults in DENSE_DEFAULTS
 =========  ==========================================================================
 
-The gait phase at the head is drawn from [0, 2 pi) in every family.
+The gait phase at the head is drawn from [0, 2 pi) in every family. Only `dense` takes
+parameters (`kwargs`: a number, or [lo, hi] for a range), e.g. four obstacles 3.5-4.5 m apart in
+an open field: ``draw_set("dense", 100, seed, {"count": [4, 4], "spacing": [3.5, 4.5],
+"corridor_probability": 0})``. The dense family's defaults and bounds (checked in the core, which
+names the parameter it refuses):
+
+====================  ===========  ======================
+parameter             default      allowed
+====================  ===========  ======================
+count                 [1, 8]       [lo, hi] in [1, 64]
+first_y               [6, 8]       [lo, hi] in [1, 1000]
+spacing               [3, 6.5]     [lo, hi] in [0.5, 100]
+corridor_probability  0.5          [0, 1]
+corridor_width        [2.8, 5]     [lo, hi] in [1, 100]
+rect_probability      0.6          [0, 1]
+rect_width            [0.3, 1.6]   [lo, hi] in [0.01, 20]
+rect_depth            [0.3, 1.2]   [lo, hi] in [0.01, 20]
+circle_radius         [0.15, 0.8]  [lo, hi] in [0.01, 10]
+lateral               [-1.4, 1.4]  [lo, hi] in [-50, 50]
+wall_probability      0.25         [0, 1]
+min_gap               1            [0, 10]
+====================  ===========  ======================
 
 The draws are made in the Rust core (`snake_core::scenarios`, where the ranges are defined), bit
 for bit what the Generator's own `uniform` and `integers` calls would draw, so the batched env,
@@ -43,8 +71,15 @@ import numpy as np
 from snake_avoid import _core
 from snake_avoid._core import InvalidParameterError
 
-FAMILIES = ("open", "corridor", "slalom", "mixed")
-Family = Literal["open", "corridor", "slalom", "mixed"]
+_NAMES, _DENSE = _core.scenario_families()
+#: Every family's name, as the core knows them.
+FAMILIES: tuple[str, ...] = tuple(_NAMES)
+Family = Literal["open", "corridor", "slalom", "mixed", "dense"]
+#: The dense family's parameters: {name: (default, low, high, is a range)} (the core's values).
+DENSE_PARAMETERS: dict[str, tuple[list[float], float, float, bool]] = {
+    k: (list(v[0]), v[1], v[2], v[3]) for k, v in _DENSE.items()
+}
+DENSE_DEFAULTS: dict[str, Any] = {k: v[0] if v[3] else v[0][0] for k, v in DENSE_PARAMETERS.items()}
 
 # Ranges of the families (documented in the module docstring), as the core defines them.
 _RANGES = _core.scenario_ranges()
@@ -58,6 +93,20 @@ CORRIDOR_WIDTH: tuple[float, float] = _RANGES["corridor_width"]
 SLALOM_COUNT: int = _RANGES["slalom_count"]
 SLALOM_FIRST_Y: tuple[float, float] = _RANGES["slalom_first_y"]
 SLALOM_SPACING: tuple[float, float] = _RANGES["slalom_spacing"]
+
+
+def number(name: str, value: Any) -> float:
+    """`value` as a float if it is a real number (ints and numpy scalars welcome; booleans,
+    strings and complex numbers refused, as are non-finite values)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise InvalidParameterError(f"invalid {name} = {value!r:.80}: allowed a finite number")
+    try:
+        x = float(value)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        raise InvalidParameterError(f"invalid {name} = {value!r:.80}: allowed a finite number")
+    return x
 
 
 @dataclass(frozen=True)
@@ -96,14 +145,7 @@ class Obstacle:
         for k in required[shape]:
             if k not in d:
                 raise InvalidParameterError(f"missing obstacle.{k} for a {shape}")
-            v = d[k]
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InvalidParameterError(f"invalid obstacle.{k} = {v!r}: allowed a finite number")
-            if k in ("width", "depth", "radius") and not 1e-3 <= v <= 100:
-                raise InvalidParameterError(f"invalid obstacle.{k} = {v!r}: allowed [0.001, 100] m")
-            if k in ("x", "y") and abs(v) > 1e4:
-                raise InvalidParameterError(f"invalid obstacle.{k} = {v!r}: allowed [-1e4, 1e4] m")
-            values[k] = float(v)
+            values[k] = number(f"obstacle.{k}", d[k])
         return Obstacle(shape=shape, **values)
 
     def core(self) -> tuple[str, float, float, float, float]:
@@ -145,32 +187,23 @@ class Scenario:
         if "obstacles" not in d:
             raise InvalidParameterError("missing scenario key 'obstacles' (a list of obstacle dicts)")
         obstacles = d["obstacles"]
-        if not isinstance(obstacles, (list, tuple)) or not 1 <= len(obstacles) <= 64:
+        if not isinstance(obstacles, (list, tuple)) or not obstacles:
             raise InvalidParameterError(
-                f"invalid scenario.obstacles = {obstacles!r}: allowed a list of 1 to 64 obstacles"
+                f"invalid scenario.obstacles = {obstacles!r:.80}: allowed a non-empty list of obstacle dicts"
             )
         width = d.get("corridor_width")
-        if width is not None and (
-            isinstance(width, bool) or not isinstance(width, (int, float)) or not 0.2 <= width <= 1000
-        ):
-            raise InvalidParameterError(f"invalid corridor_width = {width!r}: allowed None or [0.2, 1000] m")
-        phase = d.get("phase", 0.0)
-        if (
-            isinstance(phase, bool)
-            or not isinstance(phase, (int, float))
-            or not math.isfinite(phase)
-            or abs(phase) > 1e6
-        ):
-            raise InvalidParameterError(f"invalid phase = {phase!r}: allowed a finite number in [-1e6, 1e6] rad")
         family = d.get("family", "custom")
         if not isinstance(family, str):
-            raise InvalidParameterError(f"invalid family = {family!r}: allowed a string")
-        return Scenario(
+            raise InvalidParameterError(f"invalid family = {family!r:.80}: allowed a string")
+        scenario = Scenario(
             obstacles=tuple(Obstacle.from_dict(o) for o in obstacles),
-            corridor_width=None if width is None else float(width),
-            phase=float(phase),
+            corridor_width=None if width is None else number("corridor_width", width),
+            phase=number("phase", d.get("phase", 0.0)),
             family=family,
         )
+        # The ranges are the core's to check (it names the value it refuses).
+        _core.check_scenario(*scenario.core())
+        return scenario
 
     def core(self) -> tuple[float | None, list[tuple[str, float, float, float, float]], float]:
         return self.corridor_width, [o.core() for o in self.obstacles], self.phase
@@ -195,20 +228,19 @@ class Scenario:
         return max(o.y + o.half_extents()[1] for o in self.obstacles) + half_width
 
 
-def sample(family: str, rng: np.random.Generator) -> Scenario:
-    """Draw a scenario of `family` with `rng` (the env's np_random)."""
-    if family not in FAMILIES:
-        raise InvalidParameterError(f"invalid scenario_family = {family!r}: allowed {FAMILIES}")
+def sample(family: str, rng: np.random.Generator, kwargs: dict[str, Any] | None = None) -> Scenario:
+    """Draw a scenario of `family` (with the parameters `kwargs`) with `rng` (the env's np_random)."""
     if not isinstance(rng, np.random.Generator):
-        raise InvalidParameterError(f"invalid rng = {rng!r}: allowed a numpy Generator")
-    # The core draws through the bit generator's C functions, holding its lock.
-    return Scenario.from_drawn(_core.sample_scenario(family, rng.bit_generator))
+        raise InvalidParameterError(f"invalid rng = {rng!r:.80}: allowed a numpy Generator")
+    # The core checks the family and its parameters, and draws through the bit generator's C
+    # functions, holding its lock.
+    return Scenario.from_drawn(_core.sample_scenario(family, rng.bit_generator, kwargs))
 
 
-def draw_set(family: str, count: int, seed: int) -> list[Scenario]:
-    """`count` scenarios of `family` from one seeded generator (an evaluation set)."""
+def draw_set(family: str, count: int, seed: int, kwargs: dict[str, Any] | None = None) -> list[Scenario]:
+    """`count` scenarios of `family` (with `kwargs`) from one seeded generator (an evaluation set)."""
     rng = np.random.default_rng(seed)
-    return [sample(family, rng) for _ in range(count)]
+    return [sample(family, rng, kwargs) for _ in range(count)]
 
 
 def save(scenarios: Sequence[Scenario], path: str | Path) -> None:
@@ -222,4 +254,14 @@ def load(path: str | Path) -> list[Scenario]:
     return [Scenario.from_dict(d) for d in data]
 
 
-__all__ = ["FAMILIES", "Obstacle", "Scenario", "draw_set", "load", "sample", "save"]
+__all__ = [
+    "DENSE_DEFAULTS",
+    "DENSE_PARAMETERS",
+    "FAMILIES",
+    "Obstacle",
+    "Scenario",
+    "draw_set",
+    "load",
+    "sample",
+    "save",
+]

@@ -21,7 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from snake_avoid import _core
-from snake_avoid.env import RESET_OPTION_KEYS, action_space, check_family, core_config, observation_space
+from snake_avoid.env import RESET_OPTION_KEYS, action_space, core_config, observation_fields, observation_space
 from snake_avoid.scenarios import Scenario, sample
 
 AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
@@ -69,6 +69,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
         num_threads: int | None = None,
         max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        scenario_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= 100_000:
@@ -95,17 +96,19 @@ class SnakeAvoidVectorEnv(VectorEnv):
                 f"invalid scenario_family: {len(families)} families for num_envs = {num_envs}: "
                 "allowed one, or one per sub-env"
             )
-        self.families = [check_family(f) for f in families]
+        self.families = list(families)
+        self.scenario_kwargs = dict(scenario_kwargs or {})
         self.scenario_family = scenario_family if isinstance(scenario_family, str) else tuple(families)
         self.max_episode_steps = max_episode_steps
         self._config = core_config(kwargs)
-        self.single_observation_space = observation_space()
+        self.single_observation_space = observation_space(observation_fields(self._config["obstacle_slots"]))
         self.single_action_space = action_space()
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         #: Per sub-env, the scenario of its current episode if the core did not draw it (a pinned
         #: one, or the placeholder before the first reset).
-        self._given: list[Scenario] = [sample(f, np.random.default_rng(0)) for f in self.families]
+        # (The core checks each family and its parameters as it draws.)
+        self._given: list[Scenario] = [sample(f, np.random.default_rng(0), self.scenario_kwargs) for f in self.families]
         self._core = _core.BatchEnv(self._config, [s.core() for s in self._given], threads)
         self._zeros = np.zeros((num_envs, 3))
         self._no_active = [False] * num_envs
@@ -161,7 +164,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
         first = not hasattr(self, "_seeded")
         for i, s in enumerate(seeds):
             if first or (mask[i] and s is not None):
-                self._core.set_source(i, self.families[i], pcg64_state(seeding.np_random(s)[0]))
+                state = pcg64_state(seeding.np_random(s)[0])
+                self._core.set_source(i, self.families[i], state, self.scenario_kwargs)
         self._seeded = True
         obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
         assert obs is not None  # observe=True: every row observed
