@@ -843,3 +843,32 @@ def test_obstacle_helpers() -> None:
     assert circle.core() == ("circle", 1.0, 2.0, 0.4, 0.0)
     s = Scenario.from_dict({"obstacles": [RECT, circle.to_dict()]})
     assert s.finish_line(0.1) == pytest.approx(7.3 + 0.1)
+
+
+def docstring_table(doc: str, header: str) -> list[list[str]]:
+    """The rows of the markdown table under `## header` of a docstring, as cells."""
+    section = doc.split(f"## {header}", 1)[1].split("\n    ## ", 1)[0]
+    rows = [line.strip() for line in section.splitlines() if line.strip().startswith("|")]
+    return [[cell.strip() for cell in row.strip("|").split("|")] for row in rows[2:]]
+
+
+def test_the_docstring_tables_are_the_cores_values() -> None:
+    """The env docstring's tables (of v1) give the core's observation bounds and action ranges."""
+    from snake_avoid.env import CORE_DEFAULTS
+
+    env = gym.make("SnakeAvoid-v1").unwrapped
+    fields = env.observation_fields
+    doc = SnakeAvoidEnv.__doc__ or ""
+    slots = CORE_DEFAULTS["obstacle_slots"]
+    assert f"of {len(fields)} entries" in doc and f"SnakeAvoid-v0 has {slots} slots" in doc
+    base = 11
+    for index, _, lo, hi, unit in docstring_table(doc, "Observation Space"):
+        first = int(index.replace("..", ",").split(",")[0].split("+")[0].strip())
+        for i in [first] if "+" not in index else [first + 10 * s for s in range(6)]:
+            name, low, high, field_unit = fields[i]
+            assert (float(lo), float(hi), unit) == (low, high, field_unit), (index, name)
+    assert len(fields) == base + 10 * gym.spec("SnakeAvoid-v1").kwargs["obstacle_slots"]
+    rows = docstring_table(doc, "Action Space")
+    assert rows[0][3] == f"[{CORE_DEFAULTS['w_min']}, {CORE_DEFAULTS['w_max']}]"
+    assert rows[1][3] == f"[{CORE_DEFAULTS['L_min']}, {CORE_DEFAULTS['L_max']}]"
+    assert f"{gym.spec('SnakeAvoid-v1').max_episode_steps} steps" in doc

@@ -87,9 +87,14 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     gait.
 
     ## Observation Space
-    `Box(float32)` of 41 entries (`snake_avoid.env.OBSERVATION_FIELDS` lists name, low, high,
-    unit). Slots describe the first three obstacles whose far edge the tail has not passed, nearest
-    first (all zeros if absent). "Trace" is the designed trace continued in the current gait.
+    SnakeAvoid-v1: `Box(float32)` of 71 entries (`env.unwrapped.observation_fields` lists name,
+    low, high, unit), 11 entries and then `obstacle_slots` = 6 slots of 10. A slot describes an
+    obstacle that any link can still reach: its far edge not yet passed by the tail, and its near
+    edge at most `look_ahead` = 6 m ahead of the head. Within the body length plus the look-ahead
+    the slots hold every such obstacle, nearest first (all zeros if absent); when more are in
+    sight than there are slots, the farthest along the course are left out until a slot frees.
+    Walls are seen through the wall gaps (entries 8, 9). "Trace" is the designed trace continued
+    in the current gait. SnakeAvoid-v0 has 3 slots (41 entries) and no look-ahead limit.
 
     | Index | Meaning | Min | Max | Unit |
     |-------|---------|-----|-----|------|
@@ -102,7 +107,7 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     | 7 | body clearance (gap to the nearest obstacle or wall) | -1 | 5 | m |
     | 8, 9 | body gap to the left / right wall (5 without walls) | -1 | 5 | m |
     | 10 | a switch is pending | 0 | 1 | 1 |
-    | 11 + 10 s | obstacle s present | 0 | 1 | 1 |
+    | 11 + 10 s | obstacle s (0-5) present | 0 | 1 | 1 |
     | 12 + 10 s, 13 + 10 s | obstacle centre minus head position (x, y) | -20 | 20 | m |
     | 14 + 10 s | obstacle centre y minus tail y | -20 | 20 | m |
     | 15 + 10 s, 16 + 10 s | half width, half depth (radius for a circle) | 0 | 5 | m |
@@ -130,7 +135,8 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     so crawling nearly straight past everything is not a way out.
 
     ## Starting State
-    A scenario is drawn from `scenario_family` with the reset seed (see `snake_avoid.scenarios`),
+    A scenario is drawn from `scenario_family` (with `scenario_kwargs`; SnakeAvoid-v1: `dense`,
+    v0: `mixed`) with the reset seed (see `snake_avoid.scenarios`),
     or pinned with `reset(options={"scenario": {...}})`. The body lies along the nominal trace
     (w = pi/4, 4L = 10 m, the paper's Fig. 6b) in its steady gait at the scenario's phase, head
     wheel at y = 0, axis on the course line, moving at `speed`: F1 = F2 = 0.
@@ -139,19 +145,22 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     - Termination: success (the whole body is past the last obstacle), contact (if
       `terminate_on_contact`), or a numerical failure (`info["numerical_failure"]`; the
       observation and reward stay finite).
-    - Truncation: `max_episode_steps` of the registration (200 steps = 100 s).
+    - Truncation: `max_episode_steps` of the registration (v1: 400 steps = 200 s; v0: 200).
 
     ## Arguments
-    `gymnasium.make("SnakeAvoid-v0", scenario_family="mixed", render_mode=None, **kwargs)` with
-    kwargs among `CORE_DEFAULTS`: robot `n`, `l` (m), `m` (kg), `c_t`, `c_r`, `half_width` (m);
+    `gymnasium.make("SnakeAvoid-v1", scenario_family="dense", render_mode=None, scenario_kwargs=None,
+    **kwargs)` with kwargs among `CORE_DEFAULTS`: robot `n`, `l` (m), `m` (kg), `c_t`, `c_r`, `half_width` (m);
     controller `alpha`, `beta`, `vartheta`, `xi`, `speed` (m/s), `torque_limit` (N m or None),
     `min_singular_value`; `dt` (s, RK4 step); `decision_steps` (RK4 steps per env step);
     `nominal_w` (rad), `nominal_L` (m); action ranges `w_min`, `w_max`, `L_min`, `L_max`; reward
-    weights `reward_*_weight`; `terminate_on_contact`. Bad values raise `InvalidParameterError`
-    (a `ValueError`) naming the argument and its range.
+    weights `reward_*_weight`; `terminate_on_contact`; the observation's `obstacle_slots` and
+    `look_ahead` (m, or None). Bad values raise `InvalidParameterError` (a `ValueError`) naming
+    the argument and its range.
 
     ## Version History
-    - v0: initial version.
+    - v1: six obstacle slots shown from 6 m ahead (71 entries), the dense scenes by default (1-8
+      obstacles, with or without walls), 400 steps. Dynamics, rewards and actions as in v0.
+    - v0: initial version (three slots, the `mixed` family, 200 steps); kept bit-identical.
     """
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}

@@ -223,10 +223,6 @@ class Scenario:
             family=family,
         )
 
-    def finish_line(self, half_width: float) -> float:
-        """The y the whole body must pass: the last obstacle's far edge plus the body half-width."""
-        return max(o.y + o.half_extents()[1] for o in self.obstacles) + half_width
-
 
 def sample(family: str, rng: np.random.Generator, kwargs: dict[str, Any] | None = None) -> Scenario:
     """Draw a scenario of `family` (with the parameters `kwargs`) with `rng` (the env's np_random)."""
