@@ -406,3 +406,22 @@ def test_main_job_trains_then_prints_the_comparison(tmp_path: Path) -> None:
     for name in ("ppo:" + str(tmp_path / "runs"), "handtuned", "planner", "no_switch", "95% CI", "McNemar"):
         assert name in out, name
     assert (tmp_path / "eval" / "report.json").exists()
+
+
+def test_training_on_v1_writes_a_v1_policy(tmp_path: Path) -> None:
+    """The training script trains on SnakeAvoid-v1 too: its registered observation arguments
+    reach the training envs, the demonstrations and the policy folder, which evaluates in v1."""
+    run(
+        "-m", "train.ppo", "--env-id", "SnakeAvoid-v1", "--scenario-family", "dense", "--total-timesteps", "128",
+        "--n-envs", "2", "--eval-freq", "0", "--runs-dir", str(tmp_path), "--no-progress-bar", "--exp-name", "v1",
+        "--overrides", "n_steps=64", "batch_size=64", "n_epochs=1", "pretrain.episodes=2", "pretrain.epochs=1",
+    )  # fmt: skip
+    (folder,) = tmp_path.iterdir()
+    card = json.loads((folder / "policy" / "policy.json").read_text())
+    assert card["env_id"] == "SnakeAvoid-v1" and card["obs_dim"] == 71
+    assert card["env_kwargs"] == {"obstacle_slots": 6, "look_ahead": 6.0}
+    assert np.load(folder / "demos.npz")["obs"].shape[1] == 71
+    from snake_avoid.evaluation import evaluate
+
+    report = evaluate([f"ppo:{folder}"], draw_set("dense", 2, 3), None, verbose=False)
+    assert report["policies"][f"ppo:{folder}"]["env_id"] == "SnakeAvoid-v1"

@@ -1,5 +1,5 @@
 # PPO hyperparameters keyed by env id. Each block says where it came from.
-SnakeAvoid-v0:
+SnakeAvoid-v0: &v0
   # Source: RL Baselines3 Zoo's PPO blocks for MuJoCo locomotion (hyperparams/ppo.yml:
   # Swimmer-v3/HalfCheetah: gamma 0.99-0.9999, gae_lambda 0.9-0.95, clip 0.2, lr 3e-4,
   # normalize: true), adapted to SnakeAvoid's short decision horizon (~40-120 steps per episode):
@@ -103,3 +103,10 @@ SnakeAvoid-v0:
     # learning, see above). With it the largest axis offset stayed below the hand-tuned rule's
     # in all four runs of 2026-12-14 (0.67-0.79 m against 0.82 m on validation).
     reward_axis_peak_weight: 1.0
+
+# SnakeAvoid-v1 (dense scenes, six obstacle slots): the v0 block, trained on the dense family
+# (pass --scenario-family dense for the periodic evaluation). Source: v0's block (above), not
+# tuned for v1 yet.
+SnakeAvoid-v1:
+  <<: *v0
+  training_families: {dense: 1}

@@ -86,6 +86,10 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
         target[name] = yaml.safe_load(value)
     if args.n_envs is not None:
         params["n_envs"] = args.n_envs
+    # The env's own registered arguments (v1: its observation), then the file's on top.
+    registered = {k: v for k, v in registered_spec(args.env_id).kwargs.items() if k != "scenario_family"}
+    if registered:
+        params["env_kwargs"] = {**registered, **(params.get("env_kwargs") or {})}
     training_families(params.get("training_families"), int(params["n_envs"]))  # fail before any work
     return params
 
@@ -103,8 +107,17 @@ def schedule(value: Any) -> Any:
 
 
 def env_kwargs_of(params: dict[str, Any]) -> dict[str, Any]:
-    """The SnakeAvoid-v0 arguments of the hyperparameters (training and periodic evaluation)."""
+    """The env arguments of the hyperparameters (training and periodic evaluation)."""
     return dict(params.get("env_kwargs") or {})
+
+
+def registered_spec(env_id: str) -> Any:
+    """The Gymnasium registration of `env_id` (its kwargs and time limit)."""
+    import gymnasium as gym
+
+    import snake_avoid  # noqa: F401  (registers the envs)
+
+    return gym.spec(env_id)
 
 
 def make_vec_env(
@@ -119,12 +132,16 @@ def make_vec_env(
 
     families = families or [args.scenario_family] * n_envs
     if args.vec_env == "native":
-        return NativeVecEnv(n_envs, seed=seed, num_threads=args.num_threads, scenario_family=families, **env_kwargs)
+        limit = registered_spec(args.env_id).max_episode_steps
+        threads = args.num_threads
+        return NativeVecEnv(
+            n_envs, seed=seed, num_threads=threads, scenario_family=families, max_episode_steps=limit, **env_kwargs
+        )
     if args.vec_env not in ("subproc", "dummy"):
         raise SystemExit(f"unknown --vec-env {args.vec_env!r}: native, subproc or dummy")
 
     def env_fn(family: str) -> Callable[[], Any]:
-        return lambda: Monitor(gym.make("snake_avoid:SnakeAvoid-v0", scenario_family=family, **env_kwargs))
+        return lambda: Monitor(gym.make(f"snake_avoid:{args.env_id}", scenario_family=family, **env_kwargs))
 
     venv = (SubprocVecEnv if args.vec_env == "subproc" else DummyVecEnv)([env_fn(f) for f in families])
     venv.seed(seed)  # sub-env i: seed + i, as SB3's make_vec_env
@@ -272,6 +289,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
             training_scenarios(args, params, episodes, seed),
             env_kwargs_of(params),
             perturb=perturb,
+            env_id=args.env_id,
             seed=seed,
         )
         demos.save(run_dir / "demos.npz")
@@ -290,7 +308,14 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
         scenarios = training_scenarios(args, params, int(dagger["episodes"]), int(dagger["seed"]) + 1000 * r)
         learner = LivePolicy(model, model.get_vec_normalize_env())
         relabelled.append(
-            collect(learner, scenarios, env_kwargs_of(params), expert=Planner(), every=int(dagger["every"]))
+            collect(
+                learner,
+                scenarios,
+                env_kwargs_of(params),
+                expert=Planner(),
+                every=int(dagger["every"]),
+                env_id=args.env_id,
+            )
         )
         aggregate = Demonstrations.concatenate(relabelled)
         losses = bc.clone(model, kept, config, seed=args.seed, relabelled=aggregate)

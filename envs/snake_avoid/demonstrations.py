@@ -22,14 +22,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from snake_avoid._core import OBS_DIM
 from snake_avoid.baselines import NO_SWITCH
 from snake_avoid.scenarios import Scenario
 
 
 @dataclass
 class Demonstrations:
-    obs: np.ndarray  #: (steps, OBS_DIM) float32
+    obs: np.ndarray  #: (steps, the env's observation length) float32
     actions: np.ndarray  #: (steps, 3) float32
     rewards: np.ndarray  #: (steps,) float64
     episode: np.ndarray  #: (steps,) int64, index into `success`
@@ -86,6 +85,7 @@ def collect(
     every: int = 1,
     perturb: float = 0.0,
     seed: int = 0,
+    env_id: str = "SnakeAvoid-v0",
 ) -> Demonstrations:
     """Run `policy` (reset(env) / act(obs)) on every scenario and record its steps.
 
@@ -103,7 +103,7 @@ def collect(
         raise ValueError(f"invalid every = {every}: allowed >= 1")
     if not 0.0 <= perturb <= 1.0:
         raise ValueError(f"invalid perturb = {perturb}: allowed [0, 1]")
-    env = gym.make("SnakeAvoid-v0", **(env_kwargs or {}))
+    env = gym.make(env_id, **(env_kwargs or {}))
     obs_rows, action_rows, rewards, episode, success = [], [], [], [], []
     for i, scenario in enumerate(scenarios):
         rng = np.random.default_rng((seed, i))
@@ -128,7 +128,7 @@ def collect(
         success.append(bool(info["is_success"]))
     env.close()
     return Demonstrations(
-        np.array(obs_rows, dtype=np.float32).reshape(-1, OBS_DIM),
+        np.array(obs_rows, dtype=np.float32).reshape(-1, env.observation_space.shape[0]),  # type: ignore[index]
         np.array(action_rows, dtype=np.float32).reshape(-1, 3),
         np.array(rewards),
         np.array(episode, dtype=np.int64),
