@@ -6,7 +6,8 @@
 
 use crate::dynamics::{solve2, Links, Mat2, Scratch, Terms, Vec2};
 use crate::error::{SimError, SimResult};
-use crate::fastmath::{self, MulAdd, F2};
+use crate::fastmath;
+use crate::lanes::{MulAdd, F2};
 use crate::params::ControllerParams;
 use crate::trace::Serpenoid;
 

@@ -14,7 +14,8 @@
 //! in which the wheels' side forces and the joint reactions never appear. The pass allocates
 //! nothing: it writes into a [`Scratch`] sized once for n links.
 
-use crate::fastmath::{self, MulAdd, Separate, F2};
+use crate::fastmath;
+use crate::lanes::{MulAdd, Separate, F2};
 use crate::params::RobotParams;
 
 /// A 2-vector.

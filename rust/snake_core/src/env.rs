@@ -10,8 +10,8 @@
 use std::sync::Arc;
 
 use crate::error::{check_count, check_range, SimError, SimResult};
-use crate::fastmath;
 use crate::geometry::{clearance, nearest, Clearance, Obstacle, Scenario, Shape, Target};
+use crate::lanes;
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::sim::{Infeasible, Simulator};
 use crate::steady::SteadyGait;
@@ -541,7 +541,7 @@ impl Env {
     pub fn step(&mut self, action: [f64; 3]) -> SimResult<StepInfo> {
         #[cfg(target_arch = "x86_64")]
         {
-            if fastmath::has_avx2_fma() {
+            if lanes::has_avx2_fma() {
                 // SAFETY: the CPU supports AVX2 and FMA, checked just above.
                 return unsafe { self.step_avx2_fma(action) };
             }
@@ -919,7 +919,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn avx2_step_is_bit_identical_to_the_portable_step() {
-        if !fastmath::has_avx2_fma() {
+        if !lanes::has_avx2_fma() {
             return;
         }
         let cfg = EnvConfig { terminate_on_contact: false, ..EnvConfig::default() };

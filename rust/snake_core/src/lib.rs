@@ -25,6 +25,7 @@ pub mod env;
 pub mod error;
 pub mod fastmath;
 pub mod geometry;
+pub mod lanes;
 pub mod params;
 pub mod render;
 pub mod scenarios;

@@ -10,7 +10,8 @@
 use crate::controller::{control_with_sums, ControlOutput};
 use crate::dynamics::{accelerations, evaluate_links, kinetic_energy, Links, Scratch, Terms};
 use crate::error::{check_range, SimError, SimResult};
-use crate::fastmath::{self, MulAdd, NearRef, Separate};
+use crate::fastmath::{self, NearRef};
+use crate::lanes::{self, MulAdd, Separate};
 use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 use crate::steady::{FollowScratch, SteadyGait};
 use crate::trace::{Serpenoid, SwitchRule, Trace};
@@ -190,7 +191,7 @@ impl Rk4 {
     ) -> SimResult<()> {
         #[cfg(target_arch = "x86_64")]
         {
-            if fastmath::has_avx2_fma() {
+            if lanes::has_avx2_fma() {
                 // SAFETY: the CPU supports AVX2 and FMA, checked just above.
                 return unsafe { self.step_avx2_fma(model, gait, s, t, y, h, out) };
             }
@@ -211,7 +212,7 @@ impl Rk4 {
         h: f64,
         out: &mut [f64],
     ) -> SimResult<()> {
-        self.step_body::<fastmath::Fused>(model, gait, s, t, y, h, out)
+        self.step_body::<lanes::Fused>(model, gait, s, t, y, h, out)
     }
 
     #[inline(never)]
@@ -771,7 +772,7 @@ mod tests {
                 let r = if fused {
                     #[cfg(target_arch = "x86_64")]
                     {
-                        if !fastmath::has_avx2_fma() {
+                        if !lanes::has_avx2_fma() {
                             return None;
                         }
                         // SAFETY: AVX2 and FMA are available, checked above.
