@@ -6,6 +6,7 @@ designers (the exact McNemar test); which obstacle and which link each failure h
     python -m snake_avoid.evaluation --family mixed --episodes 100 --seed 20261213 --out eval_out
     python -m snake_avoid.evaluation --set narrow --env n=12 l=0.4 speed=1.3 --policies planner
     python -m snake_avoid.evaluation --scenarios set.json --policies ppo:runs/<run>/policy
+    python -m snake_avoid.evaluation --set dense --ray [ADDRESS]    # sharded on Ray, the same report.json
 
 Policies: `no_switch`, `handtuned`, `planner` (snake_avoid.baselines), `ppo` (the shipped
 policy) or `ppo:FOLDER` (a policy folder, see snake_avoid.policy). A learned policy acts in the
@@ -37,8 +38,9 @@ import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +62,10 @@ DEFAULT_ENV_ID = "SnakeAvoid-v0"
 #: Held-out seed of an ad hoc draw: never used for training (seeds 1..16 + resets) or tuning (123).
 DEFAULT_SEED = 20261213
 DEFAULT_POLICIES = ("ppo", "handtuned", "planner", "no_switch")
+
+#: (policy specs, scenarios, env id, overrides) -> {spec: its Episodes in scenario order}, for the
+#: specs it ran (the others run here): how `evaluate` shards the work (snake_avoid.distributed).
+Runner = Callable[[Sequence[str], Sequence[Scenario], str, dict[str, Any]], dict[str, list["Episode"]]]
 
 __all__ = ["Episode", "evaluate", "main", "parse_env_kwargs", "run_episode", "summarise", "table", "wilson"]
 
@@ -321,8 +327,10 @@ def run_policy(
     out: Path | None = None,
     videos: int = 0,
     use_cache: bool = True,
+    ran: list[Episode] | None = None,
 ) -> tuple[dict[str, Any], list[Episode]]:
-    """One designer on every scenario: (its env entry of the report, its episodes)."""
+    """One designer on every scenario: (its env entry of the report, its episodes); `ran`: its
+    episodes already run elsewhere (a Runner's)."""
     policy = make_policy(spec)
     env, policy_env_id, kwargs = policy_env(policy, env_id, overrides)
     entry = {"env_id": policy_env_id, "env_kwargs": kwargs, "observation_hash": env_observation_hash(env)}
@@ -332,8 +340,8 @@ def run_policy(
         if cache.is_file():
             env.close()
             return entry, [Episode(**r) for r in json.loads(cache.read_text())]
-    episodes = []
-    for i, scenario in enumerate(progress(scenarios, spec)):
+    episodes = list(ran or [])
+    for i, scenario in enumerate(progress(scenarios, spec) if ran is None else []):
         frames: list[np.ndarray] | None = [] if (out is not None and i < videos) else None
         episodes.append(run_episode(env, policy, scenario, frames, index=i))
         if frames:
@@ -363,16 +371,25 @@ def evaluate(
     env_id: str = DEFAULT_ENV_ID,
     env_overrides: dict[str, Any] | None = None,
     use_cache: bool = True,
+    runner: Runner | None = None,
 ) -> dict[str, Any]:
-    """Run every designer on `scenarios`; the report (written to `out` with the plots if given)."""
+    """Run every designer on `scenarios`; the report (written to `out` with the plots if given).
+    `runner` runs the episodes elsewhere first (snake_avoid.distributed.run_sharded): the same
+    report."""
     overrides = dict(env_overrides or {})
     set_spec = dict(set_spec or {"count": len(scenarios), "sha256": digest(scenarios)})
     results: dict[str, list[Episode]] = {}
     policies: dict[str, Any] = {}
     timings: dict[str, float] = {}
+    start = time.perf_counter()
+    ran = runner(policy_specs, scenarios, env_id, overrides) if runner is not None else {}
+    if runner is not None:
+        timings["runner"] = time.perf_counter() - start
     for spec in policy_specs:
         start = time.perf_counter()
-        entry, episodes = run_policy(spec, scenarios, env_id, overrides, set_spec.get("sha256"), out, videos, use_cache)
+        entry, episodes = run_policy(
+            spec, scenarios, env_id, overrides, set_spec.get("sha256"), out, videos, use_cache, ran.get(spec)
+        )
         timings[spec] = time.perf_counter() - start
         results[spec] = episodes
         policies[spec] = {**entry, "summary": summarise(episodes), "families": by_family(episodes)}
@@ -493,7 +510,17 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out")
     p.add_argument("--videos", type=int, default=0, help="record GIFs of the first K episodes of every designer")
     p.add_argument("--no-cache", action="store_true", help="re-run the planner even if its episodes are cached")
+    p.add_argument(
+        "--ray",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ADDRESS",
+        help="shard the episodes over Ray tasks: a local Ray for the run, or the cluster at ADDRESS",
+    )
     args = p.parse_args(argv)
+    if args.ray is not None and args.videos:
+        p.error("--videos records on this machine: run without --ray")
     if args.out.exists() and any(args.out.iterdir()) and not args.overwrite:
         p.error(f"--out {args.out} is not empty: pass --overwrite to replace its files, or another folder")
     if args.episodes < 1:
@@ -513,16 +540,31 @@ def main(argv: list[str] | None = None) -> None:
             "count": args.episodes,
             "sha256": digest(scenarios),
         }
-    report = evaluate(
-        args.policies,
-        scenarios,
-        args.out,
-        args.videos,
-        set_spec=set_spec,
-        env_id=args.env_id,
-        env_overrides=parse_env_kwargs(args.env),
-        use_cache=not args.no_cache,
-    )
+    from snake_avoid import distributed  # (Ray itself only with --ray)
+
+    runner = None
+    if args.ray is not None:
+        runner = partial(
+            distributed.run_sharded,
+            address=args.ray or None,
+            out=args.out,
+            set_spec=set_spec,
+            use_cache=not args.no_cache,
+        )
+    try:
+        report = evaluate(
+            args.policies,
+            scenarios,
+            args.out,
+            args.videos,
+            set_spec=set_spec,
+            env_id=args.env_id,
+            env_overrides=parse_env_kwargs(args.env),
+            use_cache=not args.no_cache,
+            runner=runner,
+        )
+    except distributed.DistributedError as e:
+        sys.exit(f"python -m snake_avoid.evaluation: error: {e}")
     print(table({k: v["summary"] for k, v in report["policies"].items()}))
     if report["paired"]:
         print("\npaired (same scenarios):")

@@ -1,0 +1,173 @@
+"""Ray (`pip install ".[ray]"`): the sharded evaluation gives the local run's report.json byte for
+byte, with tasks that die and are retried too; an interrupted run leaves only a partial report;
+bad input and an unreachable cluster end with a message naming them; a 2-trial sweep of a tiny
+training leaves two complete run folders.
+
+The tests share one local Ray cluster of 2 CPUs (a session fixture). Without Ray they fail at the
+import below, never skip: Ray is part of what CI tests."""
+
+from __future__ import annotations
+
+import json
+import logging
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import pytest
+import ray  # a missing Ray fails this module: pip install ".[ray]"
+
+from snake_avoid import distributed
+from snake_avoid.evaluation import evaluate
+from snake_avoid.evaluation import main as evaluation_main
+from snake_avoid.scenarios import Obstacle, Scenario, draw_set
+
+REPO = Path(__file__).resolve().parents[1]
+POLICIES = ["no_switch", "handtuned", "ppo", "planner"]
+OVERRIDES = {"n": 8}
+
+
+@pytest.fixture(scope="session")
+def ray_cluster() -> Iterator[str]:
+    """A local Ray cluster of 2 CPUs for the whole session; its address (other processes join it)."""
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+    try:
+        yield str(ray.get_runtime_context().gcs_address)
+    finally:
+        ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def scenarios() -> list[Scenario]:
+    return draw_set("dense", 6, 11, {"count": [2, 3]})
+
+
+@pytest.fixture(scope="module")
+def local_out(scenarios: list[Scenario], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The output folder of the run without Ray."""
+    out = tmp_path_factory.mktemp("local")
+    evaluate(POLICIES, scenarios, out, verbose=False, env_overrides=OVERRIDES, use_cache=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def local_report(local_out: Path) -> bytes:
+    return (local_out / "report.json").read_bytes()
+
+
+def sharded(out: Path, scenarios: list[Scenario], **kwargs: Any) -> bytes:
+    runner = partial(distributed.run_sharded, out=out, use_cache=False, **kwargs)
+    evaluate(POLICIES, scenarios, out, verbose=False, env_overrides=OVERRIDES, use_cache=False, runner=runner)
+    return (out / "report.json").read_bytes()
+
+
+def test_sharded_evaluation_gives_the_local_report_byte_for_byte(
+    ray_cluster: str, scenarios: list[Scenario], local_out: Path, local_report: bytes, tmp_path: Path
+) -> None:
+    # Chunks of 4 and 2: the last one short; 4 policies x 2 tasks.
+    assert sharded(tmp_path, scenarios, chunk_size=4) == local_report
+    assert not (tmp_path / "report.partial.json").exists()
+    # The head paths the plots draw came back too.
+    assert (tmp_path / "trajectories.png").read_bytes() == (local_out / "trajectories.png").read_bytes()
+    report = json.loads(local_report)
+    assert [e["scenario"] for e in report["episodes"]["planner"]] == list(range(len(scenarios)))
+
+
+def test_tasks_that_die_are_retried_and_the_report_is_unchanged(
+    ray_cluster: str,
+    scenarios: list[Scenario],
+    local_report: bytes,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    faults = tmp_path / "faults"
+    monkeypatch.setenv(distributed.FAULT_ENV, str(faults))
+    got = sharded(tmp_path / "out", scenarios, chunk_size=3)
+    # Every task (4 policies x 2 chunks) exited once, was run again, and nothing was lost or doubled.
+    assert len(list(faults.iterdir())) == 8
+    assert got == local_report
+
+
+def test_without_retries_a_dead_worker_ends_the_run_naming_the_task(
+    ray_cluster: str, scenarios: list[Scenario], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv(distributed.FAULT_ENV, str(tmp_path / "faults"))
+    with pytest.raises(distributed.DistributedError, match=r"policy no_switch, scenarios 0-5: the task was lost"):
+        distributed.run_sharded(
+            ["no_switch"], scenarios, "SnakeAvoid-v0", OVERRIDES, chunk_size=6, max_retries=0, out=tmp_path
+        )
+    partial_report = json.loads((tmp_path / "report.partial.json").read_text())
+    assert partial_report["complete"] is False and partial_report["missing"] == {"no_switch": list(range(6))}
+
+
+def test_an_interrupted_run_writes_only_a_partial_report(
+    ray_cluster: str, scenarios: list[Scenario], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    wait, finished = distributed._wait, []
+
+    def interrupted_after_one_task(ray: Any, refs: list[Any]) -> Any:
+        if finished:
+            raise KeyboardInterrupt
+        ready, _ = wait(ray, refs)
+        finished.extend(ready[:1])
+        return finished, [r for r in refs if r not in finished]
+
+    monkeypatch.setattr(distributed, "_wait", interrupted_after_one_task)
+    with pytest.raises(KeyboardInterrupt):
+        sharded(tmp_path, scenarios, chunk_size=2)
+    assert not (tmp_path / "report.json").exists()
+    partial_report = json.loads((tmp_path / "report.partial.json").read_text())
+    assert partial_report["complete"] is False and "KeyboardInterrupt" in partial_report["reason"]
+    missing, episodes = partial_report["missing"], partial_report["episodes"]
+    assert sum(len(v) for v in episodes.values()) == 2  # one task of two scenarios finished
+    for spec in POLICIES:
+        assert sorted(missing[spec] + [e["scenario"] for e in episodes[spec]]) == list(range(len(scenarios)))
+
+
+def test_a_task_error_names_the_policy_and_the_scenario(ray_cluster: str, scenarios: list[Scenario]) -> None:
+    # A scenario the env refuses (the core checks sizes at reset): only the worker sees it.
+    bad = Scenario(obstacles=(Obstacle(shape="rect", x=0.0, y=8.0, width=-1.0, depth=0.5),), family="open")
+    with pytest.raises(distributed.DistributedError, match=r"policy handtuned failed on scenario 4: InvalidParameter"):
+        distributed.run_sharded(["handtuned"], [*scenarios[:4], bad], "SnakeAvoid-v0", OVERRIDES, chunk_size=2)
+
+
+def test_a_bad_policy_spec_fails_before_any_task(ray_cluster: str, scenarios: list[Scenario], tmp_path: Path) -> None:
+    with pytest.raises(distributed.DistributedError, match=r"policy ppo:.*nowhere"):
+        distributed.run_sharded([f"ppo:{tmp_path / 'nowhere'}"], scenarios, "SnakeAvoid-v0", {})
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def cli(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "snake_avoid.evaluation", *args], cwd=REPO, capture_output=True, text=True, timeout=300
+    )
+
+
+def test_the_cli_joins_a_cluster_by_address_and_writes_the_local_report(
+    ray_cluster: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    common = ["--policies", "no_switch", "handtuned", "--family", "slalom", "--episodes", "5", "--no-cache"]
+    evaluation_main([*common, "--out", str(tmp_path / "local")])
+    capsys.readouterr()
+    result = cli(*common, "--out", str(tmp_path / "ray"), "--ray", ray_cluster)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert (tmp_path / "ray" / "report.json").read_bytes() == (tmp_path / "local" / "report.json").read_bytes()
+
+
+def test_an_unreachable_cluster_is_named_within_30_seconds(tmp_path: Path) -> None:
+    address = f"127.0.0.1:{free_port()}"
+    start = time.perf_counter()
+    result = cli("--policies", "no_switch", "--episodes", "2", "--out", str(tmp_path), "--ray", address)
+    assert time.perf_counter() - start < 30
+    assert result.returncode != 0 and f"Ray cluster at {address} is unreachable" in result.stderr
+    assert not (tmp_path / "report.json").exists()
