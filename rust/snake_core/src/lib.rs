@@ -9,7 +9,8 @@
 //! - [`dynamics`]: the O(n) reduced dynamics (paper eq. 2, docs/model.md §2).
 //! - [`controller`]: the zeroing controller (paper eqs. 5-11).
 //! - [`trace`]: the serpenoid trace and its switches (paper eqs. 3, 4, 12).
-//! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics.
+//! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics; the RK4 step itself,
+//!   its dense output and its buffers are in `integrator`.
 //! - [`geometry`]: capsules, obstacles, walls, clearance.
 //! - [`env`], [`batch`], [`workers`]: the environment step, its parallel batch and the batch's
 //!   worker threads.
@@ -25,6 +26,7 @@ pub mod env;
 pub mod error;
 pub mod fastmath;
 pub mod geometry;
+mod integrator;
 pub mod lanes;
 pub mod params;
 pub mod render;
