@@ -1,9 +1,9 @@
 """The main job: a short default training (behaviour cloning of planner demonstrations, then
-PPO), then the evaluation of the new policy, the shipped one and the baselines on the default
-scenario set (a held-out seeded draw of the `mixed` family).
+PPO), then the evaluation of the new policy, the shipped one and the baselines on the main job's
+frozen set (200 held-out scenarios of the `mixed` family, `snake_avoid.sets.MAIN`).
 
-    python -m train.main                       # quick default (a few minutes)
-    python -m train.main --total-timesteps 3000000 --demo-episodes 1000 --episodes 100   # the full run
+    python -m train.main                       # quick default (a minute or two)
+    python -m train.main --episodes 40         # the first 40 scenarios of the set only
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from pathlib import Path
 
 import tyro
 
-from snake_avoid.evaluation import DEFAULT_SEED, evaluate, paired_table, table
-from snake_avoid.scenarios import draw_set
+from snake_avoid.evaluation import evaluate, paired_table, table
+from snake_avoid.sets import MAIN, build, digest
 from train import ppo
 
 
@@ -24,10 +24,12 @@ class Args:
     """PPO steps of the quick training."""
     demo_episodes: int = 200
     """Planner demonstrations cloned before PPO."""
-    episodes: int = 40
-    """Evaluation scenarios (mixed family, held-out seed)."""
-    out: Path = Path("eval_out")
-    """Evaluation output folder."""
+    episodes: int = MAIN.count
+    """Evaluation scenarios: the first this many of the main job's frozen set."""
+    out: Path = Path("main_out")
+    """Evaluation output folder (refused if not empty, unless --overwrite)."""
+    overwrite: bool = False
+    """Write into a non-empty --out."""
     runs_dir: Path = Path("runs")
     """Folder of the training run folder."""
 
@@ -51,9 +53,15 @@ def ppo_args(args: Args) -> ppo.Args:
 
 def main(argv: list[str] | None = None) -> None:
     args = parse_args(argv)
+    if args.out.exists() and any(args.out.iterdir()) and not args.overwrite:
+        raise SystemExit(f"--out {args.out} is not empty: pass --overwrite to replace its files, or another folder")
+    if not 1 <= args.episodes <= MAIN.count:
+        raise SystemExit(f"invalid --episodes {args.episodes}: allowed [1, {MAIN.count}]")
     run_dir = ppo.train(ppo_args(args))
-    scenarios = draw_set("mixed", args.episodes, DEFAULT_SEED)
-    report = evaluate([f"ppo:{run_dir}", "ppo", "handtuned", "planner", "no_switch"], scenarios, args.out)
+    scenarios = build(MAIN.name)[: args.episodes]
+    set_spec = {**MAIN.spec(), "count": args.episodes, "sha256": digest(scenarios)}
+    specs = [f"ppo:{run_dir}", "ppo", "handtuned", "planner", "no_switch"]
+    report = evaluate(specs, scenarios, args.out, set_spec=set_spec)
     print(table({name: entry["summary"] for name, entry in report["policies"].items()}))
     print("\npaired (same scenarios):")
     print(paired_table(report["paired"]))

@@ -90,6 +90,7 @@ _DIGESTS: dict[str, str] = {
     "large_val": "fe5cdc79a1852136f6e03410bdda1061fd8629bc5880cfefd0c3719aef3962ec",
     "narrow": "ce0d6e66a2c14ed6d34fe2dea0dd507a05e8c34fff287fdfdd4b3aa8e75bed72",
     "narrow_val": "37c36aeff46b56b65a02b79a8be880e0feeb49bd531a401b0db932b9fc6e16e3",
+    "main": "34bf3e6dd41a6bc1762939adad2611c51a0aeea841de09939bb47281a4c82872",
 }
 
 TEST_SEED_BASE, VALIDATION_SEED_BASE = 2026122210, 2026122220
@@ -118,9 +119,14 @@ def _frozen() -> dict[str, FrozenSet]:
     return sets
 
 
-#: Every frozen set by name: the test sets by kind (`dense`, ...) and the validation sets
-#: (`dense_val`, ...).
-SETS: dict[str, FrozenSet] = _frozen()
+#: The main job's set (`python -m train.main`): 200 scenarios of SnakeAvoid-v0's default family.
+MAIN = FrozenSet(
+    "main", "test", "mixed", 2026122230, 200, _DIGESTS["main"], {}, "the main job's 200 scenarios of the mixed family"
+)
+
+#: Every frozen set by name: the test sets by kind (`dense`, ...), the validation sets
+#: (`dense_val`, ...) and the main job's (`main`).
+SETS: dict[str, FrozenSet] = {**_frozen(), MAIN.name: MAIN}
 
 
 def build(name: str, check: bool = True) -> list[Scenario]:
