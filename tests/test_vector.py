@@ -57,11 +57,15 @@ def assert_matches_singles(
             if rec["reset"]:
                 counts["autoreset"] += 1
                 continue
+            ended = same_step and (rec["terminated"] or rec["truncated"])
+            # Same step: an ended sub-env's step info is the final one.
+            step_info = info["final_info"] if ended else info
             for key, value in rec["info"].items():
-                assert key in info, f"vector info lacks {key!r}"
-                assert info[key][i] == value, (t, i, key, info[key][i], value)
-            if same_step and (rec["terminated"] or rec["truncated"]):
-                assert "final_obs" in info and "final_info" in info
+                assert key in step_info, f"vector info lacks {key!r}"
+                assert step_info[key][i] == value, (t, i, key, step_info[key][i], value)
+                assert step_info["_" + key][i], (t, i, key)
+            if ended:
+                assert info["_final_obs"][i] and info["_final_info"][i]
                 assert_identical(info["final_obs"][i], rec["final_obs"], f"step {t}, env {i}, final_obs")
     return counts
 
@@ -109,6 +113,62 @@ def test_vector_equals_single_envs_same_step(make_vec: Callable[..., Any]) -> No
     # final_obs appears exactly in the steps where some sub-env ended.
     for _obs, _rewards, terminated, truncated, info in steps[1:]:
         assert ("final_obs" in info) == bool(np.any(terminated | truncated))
+
+
+def assert_same_vector_info(got: dict[str, Any], want: dict[str, Any], where: str) -> None:
+    """`got` has `want`'s keys, each of its type, dtype and shape, with the same bits (for object
+    arrays: None at the same places, identical arrays elsewhere); nested dicts alike."""
+    assert set(got) == set(want), f"{where}: keys differ: {sorted(set(got) ^ set(want))}"
+    for key, expected in want.items():
+        value, at = got[key], f"{where}[{key!r}]"
+        if isinstance(expected, dict):
+            assert isinstance(value, dict), at
+            assert_same_vector_info(value, expected, at)
+        elif expected.dtype == object:
+            assert isinstance(value, np.ndarray) and value.dtype == object and value.shape == expected.shape, at
+            for j, (v, e) in enumerate(zip(value, expected, strict=True)):
+                assert (v is None) == (e is None), f"{at}[{j}]"
+                if e is not None:
+                    assert_identical(v, e, f"{at}[{j}]")
+        else:
+            assert_identical(value, expected, at)
+
+
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP], ids=["next-step", "same-step"])
+@pytest.mark.parametrize(("num_envs", "limit", "steps"), [(4, 12, 100), (2, 3, 24)], ids=["4-envs", "2-envs-short"])
+def test_infos_follow_gymnasium_sync_vector_env_key_by_key(
+    make_vec: Callable[..., Any], mode: AutoresetMode, num_envs: int, limit: int, steps: int
+) -> None:
+    """Gymnasium's vector info convention, checked against `make_vec(..., "sync")` of single
+    envs: every key with its `_key` mask, dtypes, 0 where masked off, keys no sub-env has left
+    out; the reset's info; in same-step mode final_obs (None where no episode ended) and
+    final_info (a dict with masks), with `_final_obs` and `_final_info`."""
+    native = make_vec(num_envs, autoreset_mode=mode, max_episode_steps=limit)
+    sync = make_vec(
+        num_envs, vectorization_mode="sync", vector_kwargs={"autoreset_mode": mode}, max_episode_steps=limit
+    )
+    assert type(native) is SnakeAvoidVectorEnv and type(sync) is gym.vector.SyncVectorEnv
+    assert_same_vector_info(native.reset(seed=3)[1], sync.reset(seed=3)[1], "reset")
+    seen = {"none ended": 0, "some ended": 0, "all ended": 0}
+    for t, a in enumerate(random_actions(1, steps, (num_envs, 3))):
+        got, want = native.step(a), sync.step(a)
+        assert_identical(list(got[:4]), list(want[:4]), f"step {t}")
+        assert_same_vector_info(got[4], want[4], f"step {t}")
+        ended = int(np.count_nonzero(want[2] | want[3]))
+        seen["none ended" if ended == 0 else "all ended" if ended == num_envs else "some ended"] += 1
+        if mode == AutoresetMode.SAME_STEP:
+            # Gymnasium's same-step loop over the ended sub-envs.
+            for j in np.where(got[4].get("_final_obs", np.zeros(num_envs, dtype=bool)))[0]:
+                assert got[4]["final_obs"][j].shape == native.single_observation_space.shape
+    # The long run has steps where some sub-envs end; the short one, where all end at once.
+    assert seen["none ended"] and (seen["all ended"] if num_envs == 2 else seen["some ended"]), seen
+    mask = np.array([True, False] * (num_envs // 2))
+    seeds: list[int | None] = [5, None] * (num_envs // 2)
+    assert_same_vector_info(
+        native.reset(seed=seeds, options={"reset_mask": mask})[1],
+        sync.reset(seed=seeds, options={"reset_mask": mask})[1],
+        "masked reset",
+    )
 
 
 def test_thread_count_does_not_change_results(make_vec: Callable[..., Any]) -> None:

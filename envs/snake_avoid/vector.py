@@ -25,6 +25,9 @@ from snake_avoid.env import RESET_OPTION_KEYS, action_space, core_config, observ
 from snake_avoid.scenarios import Scenario, sample
 
 AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
+#: The entries of the core's info that are not 0 for a sub-env restarted by a NEXT_STEP step
+#: (besides `clearance`, the reset info's one entry).
+NEXT_STEP_RESET_STALE = ("min_clearance", "episode_min_clearance")
 
 
 def core_actions(actions: Any) -> np.ndarray:
@@ -43,6 +46,71 @@ def pcg64_state(rng: np.random.Generator) -> tuple[int, int, bool, int]:
     return state["state"]["state"], state["state"]["inc"], bool(state["has_uint32"]), state["uinteger"]
 
 
+def read_only(mask: np.ndarray) -> np.ndarray:
+    """`mask` (a new array), made read-only: a vector info's masks are shared between keys."""
+    mask.flags.writeable = False
+    return mask
+
+
+class InfoLayout:
+    """Builds a step's vector info as Gymnasium's `VectorEnv._add_info` does from the sub-envs'
+    infos: each key with its `_key` mask of the sub-envs whose info has it (bool, one entry per
+    sub-env), the entries of the others 0, a key no sub-env has left out. The masks are
+    read-only and may be shared between keys and steps (Gymnasium makes a writable one per
+    key); the entries are arrays of their own.
+
+    It starts from the core's columns (every sub-env's step info as a dict of arrays), which it
+    changes in place. A step restarts about one sub-env in two (16 envs, random actions), so the
+    restarts' path is kept cheap too: single entries set, no boolean indexing."""
+
+    def __init__(self, columns: dict[str, np.ndarray]) -> None:
+        n = len(columns["clearance"])
+        self.num_envs = n
+        self.mask_names = ["_" + key for key in columns]
+        self.step_masks = [name for name in self.mask_names if name != "_clearance"]
+        #: The entries of a step info other than `clearance`.
+        self.step_keys = [key for key in columns if key != "clearance"]
+        self.all_true = read_only(np.ones(n, dtype=np.bool_))
+        self.true_masks = dict.fromkeys(self.mask_names, self.all_true)
+        by_dtype: dict[np.dtype[Any], list[str]] = {}
+        for key, value in columns.items():
+            by_dtype.setdefault(value.dtype, []).append(key)
+        self.by_dtype = list(by_dtype.items())
+
+    def stepped(self, columns: dict[str, np.ndarray]) -> dict[str, Any]:
+        """Every sub-env's info is its step info."""
+        columns.update(self.true_masks)
+        return columns
+
+    def reset(self, columns: dict[str, np.ndarray], rows: np.ndarray, stale: Sequence[str]) -> dict[str, Any]:
+        """The sub-envs of `rows` (a bool mask) have their reset info instead, whose one entry,
+        `clearance`, the column must hold already; of their other entries those named in
+        `stale` are set to 0 (the others must be 0 already)."""
+        reset = rows.nonzero()[0].tolist()
+        if len(reset) == self.num_envs:
+            return {"clearance": columns["clearance"], "_clearance": self.all_true}
+        for key in stale:
+            value = columns[key]
+            for i in reset:
+                value[i] = 0
+        columns.update(dict.fromkeys(self.step_masks, read_only(~rows)))
+        columns["_clearance"] = self.all_true
+        return columns
+
+    def only(self, columns: dict[str, np.ndarray], rows: np.ndarray) -> dict[str, Any]:
+        """A new info of the sub-envs of `rows` only (a bool mask with at least one True)."""
+        keep = rows.nonzero()[0].tolist()
+        info: dict[str, Any] = {}
+        for dtype, keys in self.by_dtype:
+            for key, row in zip(keys, np.zeros((len(keys), self.num_envs), dtype=dtype), strict=True):
+                value = columns[key]
+                for i in keep:
+                    row[i] = value[i]
+                info[key] = row
+        info.update(dict.fromkeys(self.mask_names, read_only(rows.copy())))
+        return info
+
+
 class SnakeAvoidVectorEnv(VectorEnv):
     """`gymnasium.make_vec("SnakeAvoid-v0", num_envs=N)`.
 
@@ -54,9 +122,17 @@ class SnakeAvoidVectorEnv(VectorEnv):
     - `AutoresetMode.NEXT_STEP` (default, Gymnasium's): the step after an episode ends resets
       that sub-env, ignores its action and returns its first observation with reward 0;
     - `AutoresetMode.SAME_STEP`: the sub-env is reset in the same step; the observation is the
-      new episode's first one and `info["final_obs"]` holds the last one (SB3's convention).
+      new episode's first one, `info["final_obs"]` (an object array, None for the sub-envs that
+      did not end) holds the last one and `info["final_info"]` the last step's info.
 
-    `info` is a dict of arrays (one entry per sub-env) with the keys of the single env's info.
+    `info` follows Gymnasium's vector convention exactly as `gymnasium.make_vec(...,
+    vectorization_mode="sync")` of single envs gives it, key by key and dtype by dtype: a dict
+    of arrays (one entry per sub-env) with the keys of the single env's info, each with its
+    `_key` bool mask of the sub-envs whose info has it (0 for the others). A sub-env that reset
+    in the step has the reset's info, `clearance` only; `final_info` is such a dict too, with
+    masks, `_final_obs` and `_final_info` mark the sub-envs that ended. The step's masks are
+    read-only (they may be shared between keys and steps). Stable-Baselines3's step (`step_sb3`)
+    builds no masks.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20, "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -113,6 +189,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self._zeros = np.zeros((num_envs, 3))
         self._no_active = [False] * num_envs
         self._autoreset = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
+        #: How the core's info columns become a vector info (made at the first step).
+        self._layout: InfoLayout | None = None
 
     @property
     def dt(self) -> float:
@@ -167,12 +245,16 @@ class SnakeAvoidVectorEnv(VectorEnv):
                 state = pcg64_state(seeding.np_random(s)[0])
                 self._core.set_source(i, self.families[i], state, self.scenario_kwargs)
         self._seeded = True
-        obs, _, _, info = self._core.step(self._zeros, resets, self._no_active)
+        obs, _, _, _ = self._core.step(self._zeros, resets, self._no_active)
         assert obs is not None  # observe=True: every row observed
         if pinned is not None:
             for i in restarted:
                 self._given[i] = pinned[i]
-        return obs, {"clearance": info["min_clearance"]}
+        # The reset sub-envs' info, as the single env's reset gives it (masked as Gymnasium's).
+        clearance = np.zeros(self.num_envs)
+        for i in restarted:
+            clearance[i] = self._core.stats(i)["min_clearance"]
+        return obs, {"clearance": clearance, "_clearance": mask.copy()}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         if not hasattr(self, "_seeded"):
@@ -181,12 +263,35 @@ class SnakeAvoidVectorEnv(VectorEnv):
         obs, rewards, terminated, truncated, restarted, final_obs, columns = self._core.step_autoreset(
             core_actions(actions), self._autoreset, self.max_episode_steps
         )
-        info: dict[str, Any] = columns
-        if self._autoreset == "same_step" and restarted.any():
-            # The step's info is the final step's for every sub-env: final_info holds the same arrays.
-            info["final_info"] = dict(info)
-            info["final_obs"] = final_obs
-        return obs, rewards, terminated, truncated, info
+        # As the single env's info: switches a Python int (int64 in a vector info; a count, so
+        # the view reads the same numbers), clearance its own array.
+        columns["switches"] = columns["switches"].view(np.int64)
+        columns["clearance"] = columns["clearance"].copy()
+        if self._layout is None:
+            self._layout = InfoLayout(columns)
+        if not np.count_nonzero(restarted):
+            return obs, rewards, terminated, truncated, self._layout.stepped(columns)
+        if self._autoreset == "next_step":
+            # A restarted sub-env only reset: its info is the reset's. The core gives it the new
+            # episode's clearance, zero rewards and flags, and the new episode's totals, of
+            # which only the smallest clearance is not 0.
+            info = self._layout.reset(columns, restarted, NEXT_STEP_RESET_STALE)
+            return obs, rewards, terminated, truncated, info
+        # Same step: an ended sub-env's step info is in final_info (a dict with masks, as
+        # Gymnasium nests it), its last observation in final_obs (None for the others), and its
+        # info is the new episode's reset info.
+        ended = restarted
+        assert final_obs is not None  # same_step: the core returns the ended sub-envs' last rows
+        final = np.full(self.num_envs, None, dtype=object)
+        mask = read_only(ended.copy())
+        head = {"final_obs": final, "_final_obs": mask, "final_info": self._layout.only(columns, ended)}
+        head["_final_info"] = mask
+        clearance = columns["clearance"]
+        for i in ended.nonzero()[0].tolist():
+            final[i] = final_obs[i]
+            clearance[i] = self._core.stats(i)["min_clearance"]
+        head.update(self._layout.reset(columns, ended, self._layout.step_keys))
+        return obs, rewards, terminated, truncated, head
 
     def step_sb3(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
         """The step of Stable-Baselines3's `VecEnv` (for `snake_avoid.sb3.NativeVecEnv`), built in
