@@ -555,6 +555,7 @@ impl Env {
         self.step_body(action)
     }
 
+    /// The step's body: the action checked, then applied, integrated and scored.
     #[inline(always)]
     fn step_body(&mut self, action: [f64; 3]) -> SimResult<StepInfo> {
         if action.iter().any(|a| !a.is_finite()) {
@@ -569,6 +570,20 @@ impl Env {
             info.terminated = true;
             return Ok(info);
         }
+        self.apply_action(action, &mut info)?;
+        let start = (self.sim.head()[1], self.sim.work()[1], self.stats.max_axis_offset);
+        self.integrate(&mut info);
+        // The observation's clearance, in full, of the body where the step ended.
+        self.last_clearance = self.measure(CLEARANCE_HORIZON);
+        self.update_upcoming();
+        self.score(start, &mut info);
+        Ok(info)
+    }
+
+    /// The step's action: decode it and, if it asks for a switch to a gait other than the one in
+    /// force, request that switch (continuous, deferred to a feasible point if need be).
+    #[inline(always)] // into the step's AVX2 build
+    fn apply_action(&mut self, action: [f64; 3], info: &mut StepInfo) -> SimResult<()> {
         let (gait, at) = self.cfg.decode_action(action);
         if let Some(fraction) = at {
             let current = self.sim.gait().gait();
@@ -580,8 +595,15 @@ impl Env {
                 info.switch_deferred = scheduled.eta > at_eta + 1e-12;
             }
         }
+        Ok(())
+    }
+
+    /// The step's `decision_steps` RK4 steps, each with its trace accounting (axis offset, extra
+    /// path, switches) and its two contact samples; stops early at a numerical failure or, if
+    /// the episode ends at contact, at a contact.
+    #[inline(always)] // into the step's AVX2 build
+    fn integrate(&mut self, info: &mut StepInfo) {
         let w = self.cfg.weights;
-        let (y0, work0, peak0) = (self.sim.head()[1], self.sim.work()[1], self.stats.max_axis_offset);
         let mut segments = self.sim.trace().segments().len();
         for _ in 0..self.cfg.decision_steps {
             let eta0 = self.sim.eta();
@@ -624,9 +646,15 @@ impl Env {
                 break;
             }
         }
-        // The observation's clearance, in full, of the body where the step ended.
-        self.last_clearance = self.measure(CLEARANCE_HORIZON);
-        self.update_upcoming();
+    }
+
+    /// The step's rewards, success and termination, and the episode's totals, from where the
+    /// step started (`start`: the head's y, the joint work and the episode's largest axis offset
+    /// then) and what the integration recorded in `info`.
+    #[inline(always)] // into the step's AVX2 build
+    fn score(&mut self, start: (f64, f64, f64), info: &mut StepInfo) {
+        let (y0, work0, peak0) = start;
+        let w = self.cfg.weights;
         info.contact = info.obstacle_contact || info.wall_contact;
         let progress = self.sim.head()[1] - y0;
         let work = self.sim.work()[1] - work0;
@@ -651,7 +679,6 @@ impl Env {
         s.min_clearance = s.min_clearance.min(info.min_clearance);
         s.success |= info.is_success;
         self.done = info.terminated;
-        Ok(info)
     }
 
     /// Write the observation (see [`observation_layout`]) into `out` (`obs_dim` entries),
