@@ -22,24 +22,39 @@ pub enum SimError {
     /// The state became non-finite (diverging integration or a bad input that slipped through).
     #[error("non-finite state at t = {t}: {what}")]
     NonFinite { t: f64, what: &'static str },
+    /// The state left the divergence bounds derived from the robot's and the controller's
+    /// parameters (docs/model.md §9, [`crate::bounds::Bounds`]): the integration diverged.
+    #[error("divergence at t = {t}: {what} = {value:.3e} beyond its bound {bound:.3e}")]
+    Diverged { t: f64, what: &'static str, value: f64, bound: f64 },
 }
 
 impl SimError {
     /// Whether this is a numerical failure of the simulation (as opposed to bad user input).
     pub fn is_numerical(&self) -> bool {
-        matches!(self, SimError::SingularInput { .. } | SimError::NonFinite { .. })
+        matches!(self, SimError::SingularInput { .. } | SimError::NonFinite { .. } | SimError::Diverged { .. })
     }
 }
 
 /// Result alias of the core.
 pub type SimResult<T> = Result<T, SimError>;
 
+/// `x` as an error message shows it: as Rust prints it if that is short (0.1, 1000, 1e-7), else
+/// in scientific notation (1e300 and 1e-300, which Rust prints with every digit).
+pub fn short(x: f64) -> String {
+    let plain = format!("{x}");
+    if plain.len() <= 20 {
+        plain
+    } else {
+        format!("{x:e}")
+    }
+}
+
 /// Reject `value` unless `lo <= value <= hi` (and finite), naming the parameter.
 pub fn check_range(name: &'static str, value: f64, lo: f64, hi: f64) -> SimResult<()> {
     if value.is_finite() && value >= lo && value <= hi {
         Ok(())
     } else {
-        Err(SimError::InvalidParam { name, value: format!("{value}"), allowed: format!("[{lo}, {hi}]") })
+        Err(SimError::InvalidParam { name, value: short(value), allowed: format!("[{}, {}]", short(lo), short(hi)) })
     }
 }
 

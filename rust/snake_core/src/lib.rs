@@ -11,6 +11,7 @@
 //! - [`trace`]: the serpenoid trace and its switches (paper eqs. 3, 4, 12).
 //! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics; the RK4 step itself,
 //!   its dense output and its buffers are in `integrator`.
+//! - [`bounds`]: the divergence bounds the integration checks (docs/model.md §9).
 //! - [`geometry`]: capsules, obstacles, walls, clearance.
 //! - [`env`], [`batch`], [`workers`]: the environment step, its parallel batch and the batch's
 //!   worker threads.
@@ -20,6 +21,7 @@
 
 pub mod args;
 pub mod batch;
+pub mod bounds;
 pub mod controller;
 pub mod dynamics;
 pub mod env;
@@ -36,6 +38,7 @@ pub mod steady;
 pub mod trace;
 pub mod workers;
 
+pub use bounds::Bounds;
 pub use error::{SimError, SimResult};
 pub use params::{ControllerParams, Gait, IntegrationParams, RobotParams};
 pub use sim::{Diagnostics, Infeasible, PendingSwitch, Simulator};

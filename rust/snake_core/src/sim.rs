@@ -6,6 +6,7 @@
 //! there (the crossing located by two secant corrections), so no RK4 stage straddles a change of
 //! the desired trace.
 
+use crate::bounds::Bounds;
 use crate::controller::{control_with_sums, ControlOutput};
 use crate::dynamics::{accelerations, evaluate_links, kinetic_energy, Links, Scratch, Terms};
 use crate::error::{check_range, SimError, SimResult};
@@ -36,17 +37,24 @@ pub struct Model {
     pub robot: RobotParams,
     pub ctrl: ControllerParams,
     inertia: f64,
+    /// The divergence bounds every evaluation of the right-hand side checks (docs/model.md §9).
+    bounds: Bounds,
 }
 
 impl Model {
     pub fn new(robot: RobotParams, ctrl: ControllerParams) -> SimResult<Self> {
         robot.validate()?;
         ctrl.validate()?;
-        Ok(Self { robot, ctrl, inertia: robot.inertia() })
+        Ok(Self { robot, ctrl, inertia: robot.inertia(), bounds: Bounds::new(&robot, &ctrl) })
     }
 
     pub fn inertia(&self) -> f64 {
         self.inertia
+    }
+
+    /// The divergence bounds of this robot and controller.
+    pub fn bounds(&self) -> &Bounds {
+        &self.bounds
     }
 
     pub fn state_len(&self) -> usize {
@@ -98,7 +106,11 @@ impl Model {
         let (y, dy) = (&y[..THETA + n], &mut dy[..THETA + n]);
         let nu = [y[V], y[OMEGA]];
         let (terms, dissipated_power) = evaluate_links::<M>(robot, self.inertia, nu, k);
+        // Every stage's state and power within the divergence bounds: a step's changes of the
+        // head's position, eta_1 and the joint work are then within h times them.
+        self.bounds.check_motion(t, nu, kinetic_energy(&terms, nu))?;
         let (out, sums) = control_with_sums::<M>(&self.ctrl, robot.l, t, y[THETA], y[ETA], nu, gait, phase, &terms, k)?;
+        self.bounds.check_power(t, sums.abs_power)?;
         let nudot = accelerations(&terms, nu, sums.force);
         for (d, &w) in dy[THETA..].iter_mut().zip(&*k.w) {
             *d = w;
@@ -268,13 +280,17 @@ impl Simulator {
         head: [f64; 2],
     ) -> SimResult<()> {
         let robot = *steady.robot();
-        let model = Model::new(robot, ctrl)?;
+        let mut model = Model::new(robot, ctrl)?;
         integ.validate()?;
         check_phase(phase)?;
         check_range("head", head[0], -1e9, 1e9)?;
         check_range("head", head[1], -1e9, 1e9)?;
+        // The lateral bound is the simulator's own setting (see `set_lateral_bound`).
+        let lateral = self.model.bounds.lateral;
+        model.bounds.lateral = lateral;
         if model.state_len() != self.state.len() {
             *self = Self::in_steady_gait(steady, ctrl, integ, phase, head)?;
+            self.model.bounds.lateral = lateral;
             return Ok(());
         }
         self.model = model;
@@ -389,10 +405,34 @@ impl Simulator {
         self.pending = None;
     }
 
+    /// The divergence bounds this simulator checks (docs/model.md §9).
+    pub fn bounds(&self) -> &Bounds {
+        self.model.bounds()
+    }
+
+    /// Bound |x| of the head wheel and of the trace's axis to `lateral` m (the env's
+    /// [`Bounds::LATERAL`]; infinite, the default, for none): a step or switch that would go
+    /// beyond fails with [`SimError::Diverged`] and changes nothing. Kept through restarts.
+    pub fn set_lateral_bound(&mut self, lateral: f64) {
+        self.model.bounds.lateral = lateral;
+    }
+
+    /// Switch the trace at the current eta_1 (or, if the head has rolled back behind the last
+    /// switch, where that one was: a trace switches only forward); on error (a trace axis beyond
+    /// the lateral bound included) the trace is unchanged.
     fn fire(&mut self, p: PendingSwitch) -> SimResult<()> {
-        let eta = self.eta();
-        self.trace.switch(eta, p.gait, p.rule)?;
-        Ok(())
+        let eta = self.eta().max(self.trace.last().eta_start);
+        let saved = self.trace.checkpoint();
+        let axis = self.trace.switch(eta, p.gait, p.rule)?.axis_x;
+        self.model.bounds.check_lateral(self.t, "trace axis x", axis).inspect_err(|_| self.trace.restore(saved))
+    }
+
+    /// Refuse a step's end state `y` at time `t` beyond the bounds on the head's speeds and
+    /// lateral position (its stages have been checked by the right-hand side).
+    fn check_end(&self, t: f64, y: &[f64]) -> SimResult<()> {
+        let bounds = &self.model.bounds;
+        bounds.check_speeds(t, [y[V], y[OMEGA]])?;
+        bounds.check_lateral(t, "head x", y[X])
     }
 
     /// One integration step of dt. On error the state is unchanged.
@@ -404,6 +444,7 @@ impl Simulator {
         match self.pending {
             Some(p) if self.next[ETA] >= p.eta => self.step_through_switch(p, dt),
             _ => {
+                self.check_end(self.t + dt, &self.next)?;
                 std::mem::swap(&mut self.state, &mut self.next);
                 self.t += dt;
                 self.mid_from_dense = true;
@@ -431,10 +472,13 @@ impl Simulator {
         std::mem::swap(&mut self.state, &mut self.next);
         let t0 = self.t;
         self.t += tau;
-        let result = self.fire(p).and_then(|_| {
-            let gait = self.gait();
-            self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, h - tau, &mut self.next)
-        });
+        let result = self
+            .fire(p)
+            .and_then(|_| {
+                let gait = self.gait();
+                self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, h - tau, &mut self.next)
+            })
+            .and_then(|_| self.check_end(t0 + h, &self.next));
         match result {
             Ok(()) => {
                 if 2.0 * tau < h {

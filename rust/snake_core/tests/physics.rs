@@ -1,7 +1,7 @@
 //! Physics validation of the simulator (docs/model.md §2, §3, §4 and §6): an independent
 //! full-coordinate formulation with Lagrange multipliers, the no-slip constraint, the energy
 //! balance, the controller's linear error dynamics, switching of the control constraint, the
-//! paper's Fig. 6 / 7 / 9 claims and the singular straight body.
+//! paper's Fig. 6 / 7 / 9 claims, the singular straight body and divergence.
 //!
 //! Every test prints the error it measured (`cargo test -- --nocapture` shows it).
 
@@ -769,4 +769,58 @@ fn straight_body_without_a_threshold_never_yields_nan_torques() {
             }
         }
     }
+}
+
+// ------------------------------------------------------------------------------------------
+// 8. Divergence (docs/model.md §9)
+// ------------------------------------------------------------------------------------------
+
+/// Steps too long for the controller's gains (alpha = beta = 100 at dt = 0.1 s, F1's error
+/// dynamics beyond RK4's stability) diverge within a few steps. The integration fails with
+/// Diverged in the step whose stage first leaves the bounds, never later as a non-finite state
+/// or huge finite values (before the bounds: an "invalid eta_sw = -217209" four steps later). The
+/// failing step changes nothing, every state before it lies within the bounds, and so does the
+/// state it leaves, which fails again as it did.
+#[test]
+fn a_diverging_integration_fails_where_it_leaves_the_bounds() {
+    let ctrl = ControllerParams { alpha: 100.0, beta: 100.0, speed: 1.0, ..ControllerParams::default() };
+    let integ = IntegrationParams { dt: 0.1 };
+    let mut sim = Simulator::new(RobotParams::default(), ctrl, integ, Gait::default(), 0.3, [0.0, 0.0]).unwrap();
+    sim.request_switch(gait(0.5, 1.5), 0.5, SwitchRule::Continuous, Infeasible::Defer).unwrap();
+    let b = *sim.bounds();
+    let within = |sim: &mut Simulator| {
+        let [v, omega] = sim.nu();
+        let ke = sim.diagnostics().map(|d| d.kinetic_energy).unwrap_or(f64::NAN);
+        v.abs() <= b.speed && omega.abs() <= b.rate && ke <= b.kinetic_energy
+    };
+    for k in 0..20 {
+        assert!(within(&mut sim), "step {k}: the state before a step is within the bounds");
+        let before = (sim.state().to_vec(), sim.time(), sim.trace().clone(), sim.pending_switch());
+        match sim.step() {
+            Ok(()) => continue,
+            Err(err) => {
+                eprintln!("step {k}: {err}");
+                assert!(matches!(err, SimError::Diverged { .. }) && err.is_numerical(), "{err}");
+                assert_eq!((sim.state().to_vec(), sim.time(), sim.trace().clone(), sim.pending_switch()), before);
+                assert_eq!(sim.step(), Err(err));
+                assert!(k >= 1, "the first steps are sound");
+                return;
+            }
+        }
+    }
+    panic!("the integration must diverge");
+}
+
+/// The lateral bound (the env's trace position): a switch whose new axis would lie beyond it
+/// fails as a divergence and leaves the trace as it was.
+#[test]
+fn a_switch_beyond_the_lateral_bound_changes_nothing() {
+    let mut sim = default_sim();
+    sim.set_lateral_bound(0.5);
+    sim.run_steps(100).unwrap();
+    let before = (sim.state().to_vec(), sim.trace().clone());
+    // A wide, long gait started now puts its axis far to one side of the head.
+    let err = sim.request_switch(gait(1.4, 20.0), 0.0, SwitchRule::Naive, Infeasible::Reject).unwrap_err();
+    assert!(matches!(err, SimError::Diverged { what: "trace axis x", .. }), "{err}");
+    assert_eq!((sim.state().to_vec(), sim.trace().clone()), before);
 }

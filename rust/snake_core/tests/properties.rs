@@ -1,5 +1,6 @@
-//! Property tests of the reduced dynamics, the controller and parameter validation over random
-//! robots and states (docs/model.md §2, §3 and §6), with named proptest strategies.
+//! Property tests of the reduced dynamics, the controller, parameter validation and the
+//! divergence bounds over random robots and states (docs/model.md §2, §3, §6 and §9), with named
+//! proptest strategies.
 
 use std::f64::consts::PI;
 
@@ -7,7 +8,9 @@ use nalgebra::{DMatrix, DVector, Matrix2};
 use proptest::prelude::*;
 use snake_core::controller::control;
 use snake_core::dynamics::{accelerations, evaluate, generalized_force, kinetic_energy, Scratch, Terms};
-use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Serpenoid, SimError, Simulator};
+use snake_core::{
+    ControllerParams, Gait, Infeasible, IntegrationParams, RobotParams, Serpenoid, SimError, Simulator, SwitchRule,
+};
 
 // ------------------------------------------------------------------------------------------
 // Strategies
@@ -418,5 +421,62 @@ fn every_accepted_link_count_can_take_a_step() {
             Ok(mut sim) => assert_eq!(sim.step(), Ok(()), "n = {n} was accepted"),
             Err(err) => assert!(matches!(err, SimError::InvalidParam { name: "n", .. }), "n = {n}: {err}"),
         }
+    }
+}
+
+// ------------------------------------------------------------------------------------------
+// Divergence bounds (docs/model.md §9)
+// ------------------------------------------------------------------------------------------
+
+/// The designer's robots (n 6-16, l 0.3-0.7, speed 0.5-1.5) of masses 0.2-5 kg under the env's
+/// controller (torque limit 10 N m) at the env's and finer steps.
+fn env_robot() -> impl Strategy<Value = (RobotParams, ControllerParams, IntegrationParams)> {
+    (6usize..=16, 0.3f64..0.7, 0.2f64..5.0, 0.5f64..1.5, prop::sample::select(vec![0.005, 0.02, 0.05])).prop_map(
+        |(n, l, m, speed, dt)| {
+            let robot = RobotParams { n, l, m, ..RobotParams::default() };
+            let ctrl = ControllerParams { speed, torque_limit: Some(10.0), ..ControllerParams::default() };
+            (robot, ctrl, IntegrationParams { dt })
+        },
+    )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// A sound run stays far inside its divergence bounds: these robots, switched every 2 s to
+    /// random gaits of the env's action ranges (w 0.35-1.1, L 1-4 m, deferred where infeasible),
+    /// never fail a step over 40 s, and their largest head speed stays below 1/4 of its bound,
+    /// head link rate, kinetic energy and joint power below 1e-2 of theirs (measured: 0.11,
+    /// 7e-3, 5e-4 and 5e-6).
+    #[test]
+    fn sound_runs_stay_far_inside_the_divergence_bounds(
+        (robot, ctrl, integ) in env_robot(),
+        phase in 0.0f64..6.3,
+        switches in prop::collection::vec((0.35f64..1.1, 1.0f64..4.0, 0.0f64..1.0), 20),
+    ) {
+        let mut sim = Simulator::new(robot, ctrl, integ, Gait::default(), phase, [0.0, 0.0]).unwrap();
+        let b = *sim.bounds();
+        let every = (2.0 / integ.dt).round() as usize;
+        let mut worst = [0.0f64; 4];
+        for k in 0..20 * every {
+            if k % every == 0 {
+                let (w, quarter_length, ahead) = switches[k / every];
+                let at = sim.eta() + ahead;
+                sim.request_switch(Gait { w, quarter_length }, at, SwitchRule::Continuous, Infeasible::Defer).unwrap();
+            }
+            let work = sim.work()[1];
+            sim.step().unwrap();
+            let d = sim.diagnostics().unwrap();
+            let ratios = [
+                sim.nu()[0].abs() / b.speed,
+                sim.nu()[1].abs() / b.rate,
+                d.kinetic_energy / b.kinetic_energy,
+                (sim.work()[1] - work) / integ.dt / b.power,
+            ];
+            for (w, r) in worst.iter_mut().zip(ratios) {
+                *w = w.max(r);
+            }
+        }
+        prop_assert!(worst[0] < 0.25 && worst[1..].iter().all(|&r| r < 1e-2), "{worst:?}");
     }
 }
