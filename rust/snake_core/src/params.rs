@@ -10,7 +10,7 @@ pub struct RobotParams {
     /// Number of links, 3..=256 (two links leave one torque for two constraints). Default 10
     /// (the paper's robot).
     pub n: usize,
-    /// Half-length of a link, m. Default 0.5 (links of 1.0 m, as in the paper).
+    /// Half-length of a link, m, in [1e-3, 100]. Default 0.5 (links of 1.0 m, as in the paper).
     pub l: f64,
     /// Mass of a link, kg. Default 1.0.
     pub m: f64,
@@ -31,6 +31,10 @@ impl Default for RobotParams {
 impl RobotParams {
     /// Allowed number of links `n`.
     pub const N_RANGE: [usize; 2] = [3, 256];
+    /// Allowed half-length `l`, m. The lower end was 0 (exclusive): l = 1e-300 then passed its
+    /// own check and was refused as a half-width larger than l, and links so short that their
+    /// inertia underflows have no dynamics to integrate.
+    pub const L_RANGE: [f64; 2] = [1e-3, 100.0];
 
     /// A number of links given as a signed integer (as Python gives it), checked as `validate`
     /// checks `n`.
@@ -50,7 +54,7 @@ impl RobotParams {
 
     pub fn validate(&self) -> SimResult<()> {
         check_count("n", self.n, Self::N_RANGE)?;
-        check_positive("l", self.l, 100.0)?;
+        check_range("l", self.l, Self::L_RANGE[0], Self::L_RANGE[1])?;
         check_positive("m", self.m, 1e6)?;
         check_range("c_t", self.c_t, 0.0, 1e6)?;
         check_range("c_r", self.c_r, 0.0, 1e6)?;
@@ -70,7 +74,7 @@ pub struct ControllerParams {
     pub vartheta: f64,
     /// Stiffness gain of the distance constraint F2 (the paper's xi), 1/s^2. Default 1.
     pub xi: f64,
-    /// Reference speed along the trace, m/s: gamma(t) = V t. Default 0.5.
+    /// Reference speed along the trace, m/s: gamma(t) = V t, in [1e-6, 100]. Default 0.5.
     pub speed: f64,
     /// Joint-torque limit, N m: each u_i is clipped to [-limit, limit]. None (default): no limit.
     pub torque_limit: Option<f64>,
@@ -86,12 +90,19 @@ impl Default for ControllerParams {
 }
 
 impl ControllerParams {
+    /// Allowed reference speed `speed`, m/s. The lower end was 0 (exclusive): at speed = 1e-100
+    /// the round-off of the controller's angles (~1e-16 rad) moved the robot more than its
+    /// reference speed did (it rolled back behind its last switch, and a step then failed with an
+    /// error about eta_sw); from 1e-20 m/s down such runs leave the divergence bounds, and 1e-6
+    /// keeps ten orders of magnitude above that.
+    pub const SPEED_RANGE: [f64; 2] = [1e-6, 100.0];
+
     pub fn validate(&self) -> SimResult<()> {
         check_positive("alpha", self.alpha, 1e4)?;
         check_positive("beta", self.beta, 1e4)?;
         check_positive("vartheta", self.vartheta, 1e4)?;
         check_positive("xi", self.xi, 1e4)?;
-        check_positive("speed", self.speed, 100.0)?;
+        check_range("speed", self.speed, Self::SPEED_RANGE[0], Self::SPEED_RANGE[1])?;
         if let Some(limit) = self.torque_limit {
             check_positive("torque_limit", limit, 1e9)?;
         }

@@ -294,7 +294,11 @@ struct Field {
 fn fields() -> Vec<Field> {
     let f = |name, lo, lo_open, hi, set| Field { name, lo, lo_open, hi, set };
     vec![
-        f("l", 0.0, true, 100.0, |p, x| p.robot.l = x),
+        // (With the half-width kept within l, so that only l is in question.)
+        f("l", RobotParams::L_RANGE[0], false, RobotParams::L_RANGE[1], |p, x| {
+            p.robot.l = x;
+            p.robot.half_width = p.robot.half_width.min(x);
+        }),
         f("m", 0.0, true, 1e6, |p, x| p.robot.m = x),
         f("c_t", 0.0, false, 1e6, |p, x| p.robot.c_t = x),
         f("c_r", 0.0, false, 1e6, |p, x| p.robot.c_r = x),
@@ -303,7 +307,7 @@ fn fields() -> Vec<Field> {
         f("beta", 0.0, true, 1e4, |p, x| p.ctrl.beta = x),
         f("vartheta", 0.0, true, 1e4, |p, x| p.ctrl.vartheta = x),
         f("xi", 0.0, true, 1e4, |p, x| p.ctrl.xi = x),
-        f("speed", 0.0, true, 100.0, |p, x| p.ctrl.speed = x),
+        f("speed", ControllerParams::SPEED_RANGE[0], false, ControllerParams::SPEED_RANGE[1], |p, x| p.ctrl.speed = x),
         f("torque_limit", 0.0, true, 1e9, |p, x| p.ctrl.torque_limit = Some(x)),
         f("min_singular_value", 1e-12, false, 1.0, |p, x| p.ctrl.min_singular_value = x),
         f("dt", 1e-6, false, 0.1, |p, x| p.integ.dt = x),
