@@ -32,6 +32,7 @@ REWARD_KEYS = {
     "reward_success",
     "reward_clearance",
     "reward_axis_peak",
+    "reward_failure",
 }
 BODY_COLOUR = (40, 110, 200)
 CONTACT_RED = (220, 30, 30)
@@ -202,7 +203,7 @@ def test_core_defaults_come_from_the_rust_config() -> None:
     assert CORE_DEFAULTS["dt"] == 0.05 and CORE_DEFAULTS["nominal_w"] == math.pi / 4
     assert CORE_DEFAULTS["torque_limit"] == 10.0 and CORE_DEFAULTS["terminate_on_contact"] is True
     assert CORE_DEFAULTS["reward_clearance_weight"] == 0.0 and CORE_DEFAULTS["clearance_margin"] == 0.3
-    assert len(CORE_DEFAULTS) == 33 and CORE_DEFAULTS["obstacle_slots"] == 3 and CORE_DEFAULTS["look_ahead"] is None
+    assert len(CORE_DEFAULTS) == 34 and CORE_DEFAULTS["obstacle_slots"] == 3 and CORE_DEFAULTS["look_ahead"] is None
     for key in CORE_DEFAULTS:  # every key is accepted on its own
         snake_avoid._core.Env({key: CORE_DEFAULTS[key]}, *scenario)
 

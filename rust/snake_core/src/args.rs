@@ -49,7 +49,7 @@ const DECISION_STEPS: [i64; 2] = [EnvConfig::DECISION_STEPS[0] as i64, EnvConfig
 const OBSTACLE_SLOTS: [i64; 2] = [EnvConfig::OBSTACLE_SLOTS[0] as i64, EnvConfig::OBSTACLE_SLOTS[1] as i64];
 
 /// Every argument of SnakeAvoid-v0, once, in the order Python lists them.
-pub const ENV_ARGS: [EnvArg; 33] = [
+pub const ENV_ARGS: [EnvArg; 34] = [
     EnvArg {
         name: "n",
         field: ArgField::Count { range: N_RANGE, get: |c| c.robot.n as i64, set: |c, n| c.robot.n = n as usize },
@@ -91,6 +91,7 @@ pub const ENV_ARGS: [EnvArg; 33] = [
     real("reward_clearance_weight", |c| &mut c.weights.clearance),
     real("clearance_margin", |c| &mut c.weights.clearance_margin),
     real("reward_axis_peak_weight", |c| &mut c.weights.axis_peak),
+    real("reward_failure_weight", |c| &mut c.weights.failure),
     EnvArg {
         name: "obstacle_slots",
         field: ArgField::Count {
@@ -127,7 +128,18 @@ mod tests {
             w_range: [w_min, w_max],
             l_range: [l_min, l_max],
             weights:
-                RewardWeights { progress, contact, axis, path, energy, success, clearance, clearance_margin, axis_peak },
+                RewardWeights {
+                    progress,
+                    contact,
+                    axis,
+                    path,
+                    energy,
+                    success,
+                    clearance,
+                    clearance_margin,
+                    axis_peak,
+                    failure,
+                },
             terminate_on_contact,
             obstacle_slots,
             look_ahead,
@@ -160,6 +172,7 @@ mod tests {
             clearance,
             clearance_margin,
             axis_peak,
+            failure,
         ];
         let mut out = vec![format!("{n}"), format!("{torque_limit:?}"), format!("{decision_steps}")];
         out.push(format!("{terminate_on_contact}"));

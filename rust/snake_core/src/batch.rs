@@ -12,6 +12,7 @@ use crate::env::{Env, EpisodeTotals, StepInfo};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
 use crate::scenarios::{sample_into, DrawnScenario, Family, Pcg64};
+use crate::sim::check_phase;
 use crate::workers::{OwnLine, Workers};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -203,9 +204,14 @@ impl BatchEnv {
 
     fn run(&mut self, commands: &[Command], obs: Vec<Option<&mut [f32]>>, infos: &mut [StepInfo]) -> SimResult<()> {
         assert_eq!(commands.len(), self.envs.len());
+        // Everything a command can be refused for is checked here, before any env changes: a
+        // step with a finite action and a restart from a source never fail (a numerical failure
+        // ends that env's episode, flagged in its info).
         for c in commands {
-            if let Command::Step(a) = c {
-                check_action(a)?;
+            match c {
+                Command::Step(a) => check_action(a)?,
+                Command::Reset(_, phase) => check_phase(*phase)?,
+                Command::Restart | Command::Observe => {}
             }
         }
         self.check_sources(|i| matches!(commands[i], Command::Restart))?;
@@ -449,6 +455,57 @@ mod tests {
         sample(Family::Mixed, &mut rng);
         assert_eq!(batch.source(0).map(|s| &s.rng), Some(&rng), "one draw, from env 0's own generator");
         assert_eq!(batch.envs()[0].stats().steps, 0);
+    }
+
+    /// One env's numerical failure ends its own episode only: in a batch of an env that diverges
+    /// (n = 23, m = 4.6, speed = 1.91, dt = 0.1, after issue 22) and a sound one, on two threads, every step succeeds, the
+    /// first env's info flags the failure (its reward within its config's range), an autoreset
+    /// restarts it, and the second env steps as it does alone. The same through `step`.
+    #[test]
+    fn a_numerical_failure_ends_only_its_own_env() {
+        use crate::params::{ControllerParams, IntegrationParams, RobotParams};
+        // Issue 22's robot: a long, heavy body at a fast speed and a long step.
+        let defaults = EnvConfig::default();
+        let robot = RobotParams { n: 23, m: 4.6, ..defaults.robot };
+        let ctrl = ControllerParams { speed: 1.91, ..defaults.ctrl };
+        let stiff = EnvConfig { robot, ctrl, integ: IntegrationParams { dt: 0.1 }, ..defaults };
+        let range = stiff.reward_range();
+        let diverging = || Env::new(stiff, scenario(1.5), 0.3).expect("env");
+        let mut batch = BatchEnv::new(vec![diverging(), env(-1.5)], 2).expect("batch");
+        let mut single = env(-1.5);
+        for i in 0..2 {
+            batch.set_source(i, source(11 + i as u128));
+        }
+        // A switch requested every step, also in the diverged state.
+        let action = [0.4, -0.2, 0.5];
+        let (mut obs, mut final_obs) = (vec![0.0f32; 2 * OBS_DIM], vec![0.0f32; 2 * OBS_DIM]);
+        let mut outcomes = vec![Outcome::default(); 2];
+        let (mut failures, mut restarts) = (0, 0);
+        for step in 0..4 {
+            batch
+                .step_autoreset(&[action; 2], Autoreset::NextStep, None, &mut obs, &mut final_obs, &mut outcomes)
+                .expect("no env fails the batch");
+            let first = outcomes[0].info;
+            assert!((range[0]..=range[1]).contains(&first.reward()), "step {step}: {first:?}");
+            assert!(obs[..OBS_DIM].iter().all(|x| x.is_finite()));
+            failures += first.numerical_failure as usize;
+            restarts += outcomes[0].restarted as usize;
+            assert_eq!(outcomes[1].info, single.step(action).expect("single step"), "step {step}");
+            assert!(!outcomes[1].info.terminated);
+        }
+        assert!(failures >= 1 && restarts >= 1, "{failures} failures, {restarts} restarts");
+        let mut alone = diverging();
+        let mut infos = vec![StepInfo::default(); 2];
+        let mut batch = BatchEnv::new(vec![diverging(), env(-1.5)], 2).expect("batch");
+        let mut single = env(-1.5);
+        for step in 0..3 {
+            batch
+                .step(&[Command::Step(action), Command::Step(action)], &mut obs, &mut infos)
+                .expect("no env fails the batch");
+            assert_eq!(infos[0], alone.step(action).expect("a valid action never fails"), "step {step}");
+            assert_eq!(infos[1], single.step(action).expect("single step"), "step {step}");
+        }
+        assert!(alone.stats().numerical_failure && alone.is_done());
     }
 
     /// Every job is taken exactly once, by its block's owner from the front or by other threads

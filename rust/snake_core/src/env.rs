@@ -9,6 +9,7 @@
 
 use std::sync::Arc;
 
+use crate::bounds::Bounds;
 use crate::error::{check_count, check_range, SimError, SimResult};
 use crate::geometry::{clearance, nearest, Clearance, Obstacle, Scenario, Shape, Target};
 use crate::lanes;
@@ -117,6 +118,8 @@ pub struct RewardWeights {
     /// Per metre by which the episode's largest |axis offset| grows (the peak detour, charged
     /// when it happens). Default 0.
     pub axis_peak: f64,
+    /// Once, in the step that ends the episode with a numerical failure. Default 10.
+    pub failure: f64,
 }
 
 impl Default for RewardWeights {
@@ -131,6 +134,7 @@ impl Default for RewardWeights {
             clearance: 0.0,
             clearance_margin: 0.3,
             axis_peak: 0.0,
+            failure: 10.0,
         }
     }
 }
@@ -220,6 +224,7 @@ impl EnvConfig {
             ("reward_success_weight", w.success),
             ("reward_clearance_weight", w.clearance),
             ("reward_axis_peak_weight", w.axis_peak),
+            ("reward_failure_weight", w.failure),
         ] {
             check_range(name, v, 0.0, 1e6)?;
         }
@@ -230,6 +235,34 @@ impl EnvConfig {
     /// Simulated seconds per env step.
     pub fn step_duration(&self) -> f64 {
         self.decision_steps as f64 * self.integ.dt
+    }
+
+    /// [r_min, r_max], the range of every step's reward (docs/model.md §9), from the divergence
+    /// bounds of the robot and controller: the head speed S, the joint power P, the lateral
+    /// bound X = [`Bounds::LATERAL`], over a step of T = `step_duration` s. A step moves the head
+    /// and eta_1 at most S T, and no body point lies deeper than
+    /// D = X + S dt + (2n + 1) l + half_width inside a wall or an obstacle, so with the weights w:
+    ///
+    /// r_max = (w_progress + w_axis X + w_path) S T + w_success, and
+    /// r_min = -(w_progress + w_axis X + w_path) S T - w_contact - w_energy P T
+    ///         - w_clearance (clearance_margin + D) - w_axis_peak X - w_failure,
+    ///
+    /// each widened by 1e-9 of itself for round-off. Finite for every valid config.
+    pub fn reward_range(&self) -> [f64; 2] {
+        let b = Bounds::new(&self.robot, &self.ctrl);
+        let (x, travel) = (Bounds::LATERAL, b.speed * self.step_duration());
+        let w = &self.weights;
+        let r = &self.robot;
+        let depth = x + b.speed * self.integ.dt + (2 * r.n + 1) as f64 * r.l + r.half_width;
+        let moving = (w.progress + w.axis * x + w.path) * travel;
+        let r_max = moving + w.success;
+        let r_min = -moving
+            - w.contact
+            - w.energy * b.power * self.step_duration()
+            - w.clearance * (w.clearance_margin + depth)
+            - w.axis_peak * x
+            - w.failure;
+        [r_min * (1.0 + 1e-9), r_max * (1.0 + 1e-9)]
     }
 
     /// Map a normalised action in [-1, 1]^3 (clipped) to (gait, switch fraction or None).
@@ -258,6 +291,7 @@ pub struct StepInfo {
     pub reward_success: f64,
     pub reward_clearance: f64,
     pub reward_axis_peak: f64,
+    pub reward_failure: f64,
     /// Any contact during the step; split by kind.
     pub contact: bool,
     pub obstacle_contact: bool,
@@ -282,6 +316,7 @@ impl StepInfo {
             + self.reward_success
             + self.reward_clearance
             + self.reward_axis_peak
+            + self.reward_failure
     }
 }
 
@@ -570,9 +605,14 @@ impl Env {
             info.terminated = true;
             return Ok(info);
         }
-        self.apply_action(action, &mut info)?;
+        // A valid action never fails the call: a switch the diverging state cannot take (or any
+        // other failure of the state) ends the episode as a numerical failure, as in integrate.
+        let applied = self.apply_action(action, &mut info);
         let start = (self.sim.head()[1], self.sim.work()[1], self.stats.max_axis_offset);
-        self.integrate(&mut info);
+        match applied {
+            Ok(()) => self.integrate(&mut info),
+            Err(e) => self.fail(e, &mut info),
+        }
         // The observation's clearance, in full, of the body where the step ended.
         self.last_clearance = self.measure(CLEARANCE_HORIZON);
         self.update_upcoming();
@@ -608,9 +648,7 @@ impl Env {
         for _ in 0..self.cfg.decision_steps {
             let eta0 = self.sim.eta();
             if let Err(e) = self.sim.step() {
-                info.numerical_failure = true;
-                self.stats.numerical_failure = true;
-                self.stats.error = Some(e);
+                self.fail(e, info);
                 break;
             }
             let d_eta = self.sim.eta() - eta0;
@@ -648,6 +686,15 @@ impl Env {
         }
     }
 
+    /// End the episode at the numerical failure `e`: the state is the last good one (a failed
+    /// simulator step or switch changes nothing), and `score` charges the failure penalty.
+    #[cold]
+    fn fail(&mut self, e: SimError, info: &mut StepInfo) {
+        info.numerical_failure = true;
+        self.stats.numerical_failure = true;
+        self.stats.error = Some(e);
+    }
+
     /// The step's rewards, success and termination, and the episode's totals, from where the
     /// step started (`start`: the head's y, the joint work and the episode's largest axis offset
     /// then) and what the integration recorded in `info`.
@@ -665,6 +712,9 @@ impl Env {
         if info.contact {
             info.reward_contact = -w.contact;
             self.stats.contact_steps += 1;
+        }
+        if info.numerical_failure {
+            info.reward_failure = -w.failure;
         }
         info.is_success = !info.contact && !info.numerical_failure && self.tail_y() > self.finish_line();
         if info.is_success {
@@ -743,6 +793,8 @@ impl Env {
 /// the course line x = 0.
 fn start(steady: &SteadyGait, cfg: &EnvConfig, phase: f64) -> SimResult<Simulator> {
     let mut sim = Simulator::in_steady_gait(steady, cfg.ctrl, cfg.integ, phase, [0.0, 0.0])?;
+    // The trace position's bound (docs/model.md §9), kept through the episodes' restarts.
+    sim.set_lateral_bound(Bounds::LATERAL);
     center_on_course(&mut sim);
     Ok(sim)
 }
@@ -939,6 +991,39 @@ mod tests {
             }
         }
         assert!(moved_by_a_switch > 0 && restarts > 0, "{moved_by_a_switch} {restarts}");
+    }
+
+    /// A diverging env (n = 23, m = 4.6, speed = 1.91, dt = 0.1, from issue 22) fails in
+    /// its first steps as a numerical failure, never as an error of the call: the step's reward
+    /// lies in the config's range and includes the failure penalty, the observation is finite,
+    /// the episode is over (later steps report it ended), and the error is a divergence. A switch
+    /// requested in every step, also the failing one, changes none of that.
+    #[test]
+    fn a_divergence_ends_the_episode_with_a_bounded_reward() {
+        // Issue 22's robot: a long, heavy body at a fast speed and a long step.
+        let defaults = EnvConfig::default();
+        let robot = RobotParams { n: 23, m: 4.6, ..defaults.robot };
+        let ctrl = ControllerParams { speed: 1.91, ..defaults.ctrl };
+        let cfg = EnvConfig { robot, ctrl, integ: IntegrationParams { dt: 0.1 }, ..defaults };
+        let [lo, hi] = cfg.reward_range();
+        assert!(lo.is_finite() && hi.is_finite() && lo < 0.0 && hi > 0.0);
+        let obstacles = vec![Obstacle { center: [0.5, 9.0], shape: Shape::Circle { radius: 0.3 } }];
+        let mut env = Env::new(cfg, Scenario::new(None, obstacles).unwrap(), 0.3).unwrap();
+        let mut obs = vec![0.0f32; cfg.obs_dim()];
+        for step in 0..5 {
+            let info = env.step([0.4, -0.2, 0.5]).expect("a valid action never fails");
+            assert!((lo..=hi).contains(&info.reward()), "step {step}: {info:?}");
+            env.observe(&mut obs);
+            assert!(obs.iter().all(|x| x.is_finite()));
+            if info.numerical_failure {
+                assert!(info.terminated && info.reward_failure == -cfg.weights.failure);
+                assert!(matches!(env.stats().error, Some(SimError::Diverged { .. })), "{:?}", env.stats().error);
+                let after = env.step([0.4, -0.2, 0.5]).unwrap();
+                assert!(after.terminated && after.reward() == 0.0);
+                return;
+            }
+        }
+        panic!("the env must diverge");
     }
 
     /// The AVX2 build of the step gives the portable build's results bit for bit, through

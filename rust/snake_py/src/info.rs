@@ -27,7 +27,7 @@ pub(crate) fn info_dict<'py>(py: Python<'py>, i: &StepInfo, env: &CoreEnv) -> Py
 }
 
 /// The info's float entries: their keys, and `info_fields` their values in the same order.
-const FIELD_KEYS: [&str; 9] = [
+const FIELD_KEYS: [&str; 10] = [
     "reward_progress",
     "reward_contact",
     "reward_axis",
@@ -36,10 +36,11 @@ const FIELD_KEYS: [&str; 9] = [
     "reward_success",
     "reward_clearance",
     "reward_axis_peak",
+    "reward_failure",
     "min_clearance",
 ];
 
-fn info_fields(i: &StepInfo) -> [f64; 9] {
+fn info_fields(i: &StepInfo) -> [f64; 10] {
     [
         i.reward_progress,
         i.reward_contact,
@@ -49,6 +50,7 @@ fn info_fields(i: &StepInfo) -> [f64; 9] {
         i.reward_success,
         i.reward_clearance,
         i.reward_axis_peak,
+        i.reward_failure,
         i.min_clearance,
     ]
 }
@@ -88,7 +90,7 @@ fn episode_totals(t: &EpisodeTotals) -> [f64; 4] {
 
 /// The info keys as Python strings, made once (a step's info dicts then make no strings).
 struct InfoKeys {
-    fields: [Py<PyString>; 9],
+    fields: [Py<PyString>; 10],
     flags: [Py<PyString>; 8],
     totals: [Py<PyString>; 4],
     /// Every info key, in the info's order, to None: a step's info starts as a copy, so that it
@@ -118,7 +120,7 @@ fn info_keys(py: Python<'_>) -> &InfoKeys {
         }
         Ok::<_, PyErr>(InfoKeys { fields, flags, totals, template: template.unbind() })
     })
-    .expect("a dict of 23 strings")
+    .expect("a dict of 24 strings")
 }
 
 /// A batch step's info: a dict of arrays (one entry per env) with the keys of `info_dict`.
