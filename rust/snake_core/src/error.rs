@@ -63,7 +63,7 @@ pub fn check_positive(name: &'static str, value: f64, hi: f64) -> SimResult<()> 
     if value.is_finite() && value > 0.0 && value <= hi {
         Ok(())
     } else {
-        Err(SimError::InvalidParam { name, value: format!("{value}"), allowed: format!("(0, {hi}]") })
+        Err(SimError::InvalidParam { name, value: short(value), allowed: format!("(0, {}]", short(hi)) })
     }
 }
 

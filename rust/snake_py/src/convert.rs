@@ -2,15 +2,89 @@
 
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray2};
+use pyo3::exceptions::PyOverflowError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList, PyTuple};
+use pyo3::sync::PyOnceLock;
+use pyo3::types::{PyBool, PyDict, PyFloat, PyList, PyString, PyTuple};
 use snake_core::args::{env_arg, ArgField, ENV_ARGS};
 use snake_core::env::{observation_layout, EnvConfig, OBSTACLE_SLOTS};
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::scenarios::{self, DrawnScenario, Family};
 use snake_core::{Infeasible, SwitchRule};
 
-use crate::errors::{invalid, to_py};
+use crate::errors::{clip, invalid, invalid_type, to_py};
+
+/// Whether `value` is a real number other than a bool: an int, a float, a numpy integer or
+/// floating scalar, a `numbers.Real` (a Fraction); not a bool, numpy bool, string or complex.
+fn is_real(value: &Bound<'_, PyAny>) -> PyResult<bool> {
+    static REAL: PyOnceLock<Py<PyAny>> = PyOnceLock::new();
+    if value.is_instance_of::<PyBool>() {
+        return Ok(false);
+    }
+    let real =
+        REAL.get_or_try_init(value.py(), || Ok::<_, PyErr>(value.py().import("numbers")?.getattr("Real")?.unbind()))?;
+    value.is_instance(real.bind(value.py()))
+}
+
+/// `value` as a real number for the parameter `name`: ints (of any size: one beyond a float's
+/// range reads as +-inf, which the range checks refuse) and numpy scalars welcome; a bool, a
+/// string, a complex number or anything else is an InvalidParameterTypeError (also a TypeError).
+pub(crate) fn real(name: &str, value: &Bound<'_, PyAny>) -> PyResult<f64> {
+    if let Ok(x) = value.cast_exact::<PyFloat>() {
+        return Ok(x.value());
+    }
+    if !is_real(value)? {
+        return Err(invalid_type(name, value, "a real number"));
+    }
+    match value.extract::<f64>() {
+        Ok(x) => Ok(x),
+        Err(e) if e.is_instance_of::<PyOverflowError>(value.py()) => {
+            Ok(if value.gt(0)? { f64::INFINITY } else { f64::NEG_INFINITY })
+        }
+        Err(_) => Err(invalid_type(name, value, "a real number")),
+    }
+}
+
+/// `value` as None or a real number (see `real`).
+pub(crate) fn optional_real(name: &str, value: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    if value.is_none() {
+        Ok(None)
+    } else {
+        real(name, value).map(Some)
+    }
+}
+
+/// `value` as a whole number for the parameter `name`, allowed in `allowed` (shown if it does
+/// not fit an i64): a Python or numpy integer, not a bool, a float or anything else (an
+/// InvalidParameterTypeError, also a TypeError).
+pub(crate) fn count(name: &str, value: &Bound<'_, PyAny>, allowed: &str) -> PyResult<i64> {
+    if value.is_instance_of::<PyBool>() || !is_real(value)? || value.is_instance_of::<PyFloat>() {
+        return Err(invalid_type(name, value, &format!("an integer in {allowed}")));
+    }
+    match value.extract::<i64>() {
+        Ok(n) => Ok(n),
+        Err(e) if e.is_instance_of::<PyOverflowError>(value.py()) => Err(invalid(name, value, allowed)),
+        Err(_) => Err(invalid_type(name, value, &format!("an integer in {allowed}"))),
+    }
+}
+
+/// `value` as a bool for the parameter `name`: a Python or numpy bool, nothing else.
+pub(crate) fn flag(name: &str, value: &Bound<'_, PyAny>) -> PyResult<bool> {
+    let numpy_bool = || -> PyResult<bool> {
+        let ty = value.get_type();
+        Ok(ty.module()? == "numpy" && matches!(ty.name()?.to_str()?, "bool" | "bool_"))
+    };
+    if value.is_instance_of::<PyBool>() || numpy_bool()? {
+        value.is_truthy()
+    } else {
+        Err(invalid_type(name, value, "a bool"))
+    }
+}
+
+/// `value` as a string for the parameter `name`.
+pub(crate) fn text(name: &str, value: &Bound<'_, PyAny>) -> PyResult<String> {
+    value.cast::<PyString>().map(|s| s.to_string()).map_err(|_| invalid_type(name, value, "a string"))
+}
 
 pub(crate) fn points_array<'py>(py: Python<'py>, pts: &[[f64; 2]]) -> Bound<'py, PyArray2<f64>> {
     let flat: Vec<f64> = pts.iter().flatten().copied().collect();
@@ -77,14 +151,17 @@ pub(crate) fn drawn_tuple(d: &DrawnScenario) -> DrawnTuple {
 pub(crate) fn family_from(name: &str, kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Family> {
     let mut params: Vec<(String, Vec<f64>)> = Vec::new();
     for (key, value) in kwargs.into_iter().flat_map(|d| d.iter()) {
-        let key: String = key.extract().map_err(|_| invalid("scenario_kwargs", &key, "string keys"))?;
-        let values = match value.extract::<f64>() {
-            Ok(x) if !value.is_instance_of::<pyo3::types::PyBool>() => vec![x],
-            _ => value
-                .extract::<Vec<f64>>()
-                .ok()
-                .filter(|_| !value.is_instance_of::<pyo3::types::PyString>())
-                .ok_or_else(|| invalid(&key, &value, "a number or a [lo, hi] pair of numbers"))?,
+        let key = text("scenario_kwargs key", &key)?;
+        let values = if is_real(&value)? {
+            vec![real(&key, &value)?]
+        } else if value.is_instance_of::<PyList>() || value.is_instance_of::<PyTuple>() {
+            let items: Vec<Bound<'_, PyAny>> = value.try_iter()?.collect::<PyResult<_>>()?;
+            if items.len() > 2 {
+                return Err(invalid(&key, &value, "a number or a [lo, hi] pair of numbers"));
+            }
+            items.iter().map(|x| real(&key, x)).collect::<PyResult<_>>()?
+        } else {
+            return Err(invalid_type(&key, &value, "a number or a [lo, hi] pair of numbers"));
         };
         params.push((key, values));
     }
@@ -133,20 +210,18 @@ pub(crate) type Pcg64State = (u128, u128, bool, u32);
 pub(crate) fn config_from(cfg: &Bound<'_, PyDict>) -> PyResult<EnvConfig> {
     let mut c = EnvConfig::default();
     for (key, value) in cfg.iter() {
-        let key: String = key.extract()?;
+        let key = text("config key", &key)?;
         let Some(arg) = env_arg(&key) else {
-            return Err(invalid("config key", key, "a documented SnakeAvoid-v0 argument"));
+            return Err(invalid("config key", clip(&key), "a documented SnakeAvoid-v0 argument"));
         };
-        let not = |allowed: &str| invalid(&key, value.to_string(), allowed);
-        let real = || value.extract::<f64>().map_err(|_| not("a number"));
         match arg.field {
-            ArgField::Real(field) => *field(&mut c) = real()?,
-            ArgField::OptionalReal(field) => *field(&mut c) = if value.is_none() { None } else { Some(real()?) },
+            ArgField::Real(field) => *field(&mut c) = real(&key, &value)?,
+            ArgField::OptionalReal(field) => *field(&mut c) = optional_real(&key, &value)?,
             ArgField::Count { range: [lo, hi], .. } => {
-                let count: i64 = value.extract().map_err(|_| not(&format!("an integer in [{lo}, {hi}]")))?;
+                let count = count(&key, &value, &format!("[{lo}, {hi}]"))?;
                 arg.set_count(&mut c, count).map_err(to_py)?;
             }
-            ArgField::Flag(field) => *field(&mut c) = value.extract().map_err(|_| not("a bool"))?,
+            ArgField::Flag(field) => *field(&mut c) = flag(&key, &value)?,
         }
     }
     c.validate().map_err(to_py)?;

@@ -6,14 +6,16 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use snake_core::batch::BatchEnv as CoreBatch;
 use snake_core::env::Env as CoreEnv;
+use snake_core::error::check_range;
 use snake_core::geometry::Target;
 use snake_core::render::render_rgb;
 use snake_core::Gait;
 
 use crate::batch::BatchEnv;
-use crate::convert::{config_from, points_array, scenario_from, ObstacleTuple};
+use crate::convert::{config_from, optional_real, points_array, real, scenario_from, ObstacleTuple};
 use crate::errors::{invalid, to_py};
 use crate::info::{info_dict, stats_dict};
+use crate::simulator::bounds_dict;
 
 /// What `Env.step` returns: (observation, reward, terminated, info).
 type EnvStep<'py> = (Bound<'py, PyArray1<f32>>, f64, bool, Bound<'py, PyDict>);
@@ -79,6 +81,19 @@ impl Env {
                 (target, Some(link))
             }
         })
+    }
+
+    /// (r_min, r_max): every step's reward lies in this range (docs/model.md §9).
+    #[getter]
+    fn reward_range(&self) -> (f64, f64) {
+        let [lo, hi] = self.env.config().reward_range();
+        (lo, hi)
+    }
+
+    /// The divergence bounds of the env's robot (see `Simulator.bounds`; lateral: 1e4 m).
+    #[getter]
+    fn bounds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        bounds_dict(py, self.env.sim().bounds())
     }
 
     /// Entries of the observation.
@@ -158,17 +173,36 @@ impl Env {
         self.env.config().step_duration()
     }
     /// The action that switches to (w, L) at fraction `at` of the interval (None: no switch).
+    /// Finite numbers only (a gait outside the action's range gives an action outside [-1, 1]).
     #[allow(non_snake_case)]
     #[pyo3(signature = (w, L, at=None))]
-    fn encode_action(&self, w: f64, L: f64, at: Option<f64>) -> (f64, f64, f64) {
+    fn encode_action(
+        &self,
+        #[pyo3(from_py_with = arg_w)] w: f64,
+        #[pyo3(from_py_with = arg_l)] L: f64,
+        #[pyo3(from_py_with = arg_at)] at: Option<f64>,
+    ) -> PyResult<(f64, f64, f64)> {
+        for (name, x) in [("w", w), ("L", L), ("at", at.unwrap_or(0.0))] {
+            check_range(name, x, -1e12, 1e12).map_err(to_py)?;
+        }
         let a = self.env.config().encode_action(Gait { w, quarter_length: L }, at);
-        (a[0], a[1], a[2])
+        Ok((a[0], a[1], a[2]))
     }
     /// The (w, L, switch fraction or None) an action means.
     fn decode_action(&self, action: (f64, f64, f64)) -> (f64, f64, Option<f64>) {
         let (g, at) = self.env.config().decode_action([action.0, action.1, action.2]);
         (g.w, g.quarter_length, at)
     }
+}
+
+fn arg_w(v: &Bound<'_, PyAny>) -> PyResult<f64> {
+    real("w", v)
+}
+fn arg_l(v: &Bound<'_, PyAny>) -> PyResult<f64> {
+    real("L", v)
+}
+fn arg_at(v: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    optional_real("at", v)
 }
 
 /// An RGB frame of `env` (height x width x 3, uint8), drawn with the GIL released.

@@ -37,6 +37,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("InvalidParameterError", m.py().get_type::<InvalidParameterError>())?;
     m.add("InfeasibleSwitchError", m.py().get_type::<InfeasibleSwitchError>())?;
     m.add("NumericalError", m.py().get_type::<NumericalError>())?;
+    m.add("InvalidParameterTypeError", errors::invalid_type_class(m.py())?)?;
     m.add("OBS_DIM", OBS_DIM)?;
     Ok(())
 }

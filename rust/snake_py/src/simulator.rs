@@ -2,11 +2,11 @@
 
 use numpy::{IntoPyArray, PyArray1, PyArray2};
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyList};
-use snake_core::{ControllerParams, Gait, IntegrationParams, RobotParams, Simulator as CoreSim};
+use pyo3::types::{PyDict, PyList, PyTuple};
+use snake_core::{Bounds, ControllerParams, Gait, IntegrationParams, RobotParams, Simulator as CoreSim};
 
-use crate::convert::{parse_infeasible, parse_rule, points_array};
-use crate::errors::{invalid, to_py};
+use crate::convert::{count, optional_real, parse_infeasible, parse_rule, points_array, real, text};
+use crate::errors::{invalid, invalid_type, to_py};
 
 /// The controlled snake robot, without Gymnasium: set the gait, request switches, advance, and
 /// read diagnostics as numpy arrays. Units: m, kg, s, rad.
@@ -15,47 +15,144 @@ pub(crate) struct Simulator {
     sim: CoreSim,
 }
 
+/// The constructor's real-number arguments and their defaults (besides them: `n`,
+/// `torque_limit` and `head`; all keyword-only): the text signature below lists the same.
+const ARGS: [(&str, f64); 15] = [
+    ("l", 0.5),
+    ("m", 1.0),
+    ("c_t", 0.1),
+    ("c_r", 0.01),
+    ("half_width", 0.1),
+    ("alpha", 4.0),
+    ("beta", 4.0),
+    ("vartheta", 2.0),
+    ("xi", 1.0),
+    ("speed", 0.5),
+    ("min_singular_value", 1e-3),
+    ("dt", 5e-3),
+    ("w", std::f64::consts::FRAC_PI_4),
+    ("L", 2.5),
+    ("phase", 0.0),
+];
+/// The constructor's other arguments.
+const OTHER_ARGS: [&str; 3] = ["n", "torque_limit", "head"];
+
+/// The constructor's keyword arguments: each checked for its type (`convert::real`,
+/// `convert::count`) and named in every refusal; an unknown one is refused too.
+struct Kwargs<'a, 'py>(Option<&'a Bound<'py, PyDict>>);
+
+impl Kwargs<'_, '_> {
+    fn get(&self, name: &str) -> PyResult<Option<Bound<'_, PyAny>>> {
+        self.0.map_or(Ok(None), |d| d.get_item(name))
+    }
+    fn real(&self, name: &str) -> PyResult<f64> {
+        let default = ARGS.iter().find(|a| a.0 == name).expect("a listed argument").1;
+        self.get(name)?.map_or(Ok(default), |v| real(name, &v))
+    }
+}
+
+/// Real-number arguments of the methods below, each converted by `convert::real` under its name.
+macro_rules! real_args {
+    ($($f:ident = $name:literal),* $(,)?) => {
+        $(fn $f(v: &Bound<'_, PyAny>) -> PyResult<f64> { real($name, v) })*
+    };
+}
+real_args!(
+    arg_w = "w",
+    arg_l = "L",
+    arg_duration = "duration",
+    arg_eta = "eta",
+    arg_eta_from = "eta_from",
+    arg_eta_to = "eta_to",
+    arg_ds = "ds"
+);
+
+fn arg_at_eta(v: &Bound<'_, PyAny>) -> PyResult<Option<f64>> {
+    optional_real("at_eta", v)
+}
+fn arg_rule(v: &Bound<'_, PyAny>) -> PyResult<String> {
+    text("rule", v)
+}
+fn arg_infeasible(v: &Bound<'_, PyAny>) -> PyResult<String> {
+    text("infeasible", v)
+}
+/// The most RK4 steps one `step` call takes.
+const MAX_STEPS: i64 = 1_000_000_000;
+fn arg_steps(v: &Bound<'_, PyAny>) -> PyResult<i64> {
+    count("steps", v, "[0, 1e9]")
+}
+
 #[pymethods]
 impl Simulator {
     #[new]
-    #[pyo3(signature = (*, n=10, l=0.5, m=1.0, c_t=0.1, c_r=0.01, half_width=0.1, alpha=4.0, beta=4.0,
-        vartheta=2.0, xi=1.0, speed=0.5, torque_limit=None, min_singular_value=1e-3, dt=5e-3,
-        w=std::f64::consts::FRAC_PI_4, L=2.5, phase=0.0, head=(0.0, 0.0)))]
-    #[allow(non_snake_case, clippy::too_many_arguments)]
-    fn new(
-        n: i64,
-        l: f64,
-        m: f64,
-        c_t: f64,
-        c_r: f64,
-        half_width: f64,
-        alpha: f64,
-        beta: f64,
-        vartheta: f64,
-        xi: f64,
-        speed: f64,
-        torque_limit: Option<f64>,
-        min_singular_value: f64,
-        dt: f64,
-        w: f64,
-        L: f64,
-        phase: f64,
-        head: (f64, f64),
-    ) -> PyResult<Self> {
-        let robot = RobotParams { n: RobotParams::links(n).map_err(to_py)?, l, m, c_t, c_r, half_width };
-        let ctrl = ControllerParams { alpha, beta, vartheta, xi, speed, torque_limit, min_singular_value };
-        let gait = Gait::new(w, L).map_err(to_py)?;
-        let sim = CoreSim::new(robot, ctrl, IntegrationParams { dt }, gait, phase, [head.0, head.1]).map_err(to_py)?;
+    #[pyo3(signature = (**kwargs), text_signature = "(*, n=10, l=0.5, m=1.0, c_t=0.1, c_r=0.01, half_width=0.1, \
+        alpha=4.0, beta=4.0, vartheta=2.0, xi=1.0, speed=0.5, torque_limit=None, min_singular_value=0.001, \
+        dt=0.005, w=0.7853981633974483, L=2.5, phase=0.0, head=(0.0, 0.0))")]
+    fn new(kwargs: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        for key in kwargs.into_iter().flat_map(|d| d.keys()) {
+            let name = text("Simulator argument", &key)?;
+            if !OTHER_ARGS.contains(&name.as_str()) && !ARGS.iter().any(|a| a.0 == name) {
+                // Python's own error for an unexpected keyword is a TypeError.
+                let known: Vec<&str> = OTHER_ARGS.iter().copied().chain(ARGS.iter().map(|a| a.0)).collect();
+                return Err(invalid_type("Simulator argument", &key, &known.join(", ")));
+            }
+        }
+        let a = Kwargs(kwargs);
+        let range = RobotParams::N_RANGE;
+        let n = a.get("n")?.map_or(Ok(10), |v| count("n", &v, &format!("[{}, {}]", range[0], range[1])))?;
+        let head = match a.get("head")? {
+            None => [0.0, 0.0],
+            Some(v) => {
+                let items: Vec<Bound<'_, PyAny>> = v
+                    .cast::<PyTuple>()
+                    .map(|t| t.iter().collect())
+                    .or_else(|_| v.cast::<PyList>().map(|l| l.iter().collect()))
+                    .map_err(|_| invalid_type("head", &v, "an (x, y) pair of numbers"))?;
+                if items.len() != 2 {
+                    return Err(invalid("head", v, "an (x, y) pair of numbers"));
+                }
+                [real("head", &items[0])?, real("head", &items[1])?]
+            }
+        };
+        let torque_limit = a.get("torque_limit")?.map_or(Ok(None), |v| optional_real("torque_limit", &v))?;
+        let robot = RobotParams {
+            n: RobotParams::links(n).map_err(to_py)?,
+            l: a.real("l")?,
+            m: a.real("m")?,
+            c_t: a.real("c_t")?,
+            c_r: a.real("c_r")?,
+            half_width: a.real("half_width")?,
+        };
+        let ctrl = ControllerParams {
+            alpha: a.real("alpha")?,
+            beta: a.real("beta")?,
+            vartheta: a.real("vartheta")?,
+            xi: a.real("xi")?,
+            speed: a.real("speed")?,
+            torque_limit,
+            min_singular_value: a.real("min_singular_value")?,
+        };
+        let gait = Gait::new(a.real("w")?, a.real("L")?).map_err(to_py)?;
+        let integ = IntegrationParams { dt: a.real("dt")? };
+        let sim = CoreSim::new(robot, ctrl, integ, gait, a.real("phase")?, head).map_err(to_py)?;
         Ok(Self { sim })
     }
 
     /// Switch to gait (w, L) when eta_1 reaches `at_eta` (default: now). `rule` is "continuous"
     /// (paper eq. 12, corrected) or "naive" (psi = 0); `infeasible` is "defer" (to the first point
     /// where |theta_d| <= w) or "raise". Returns the arc length at which the switch fires.
-    #[pyo3(signature = (w, L, at_eta=None, rule="continuous", infeasible="defer"))]
+    #[pyo3(signature = (w, L, at_eta=None, rule="continuous".to_string(), infeasible="defer".to_string()),
+        text_signature = "(self, w, L, at_eta=None, rule='continuous', infeasible='defer')")]
     #[allow(non_snake_case)]
-    fn switch(&mut self, w: f64, L: f64, at_eta: Option<f64>, rule: &str, infeasible: &str) -> PyResult<f64> {
-        let (rule, infeasible) = (parse_rule(rule)?, parse_infeasible(infeasible)?);
+    fn switch(
+        &mut self,
+        #[pyo3(from_py_with = arg_w)] w: f64,
+        #[pyo3(from_py_with = arg_l)] L: f64,
+        #[pyo3(from_py_with = arg_at_eta)] at_eta: Option<f64>,
+        #[pyo3(from_py_with = arg_rule)] rule: String,
+        #[pyo3(from_py_with = arg_infeasible)] infeasible: String,
+    ) -> PyResult<f64> {
+        let (rule, infeasible) = (parse_rule(&rule)?, parse_infeasible(&infeasible)?);
         let gait = Gait::new(w, L).map_err(to_py)?;
         let at = at_eta.unwrap_or(self.sim.eta());
         Ok(self.sim.request_switch(gait, at, rule, infeasible).map_err(to_py)?.eta)
@@ -68,8 +165,8 @@ impl Simulator {
 
     /// Advance `steps` RK4 steps (GIL released). On NumericalError the state is the last good one.
     #[pyo3(signature = (steps=1))]
-    fn step(&mut self, py: Python<'_>, steps: i64) -> PyResult<()> {
-        if !(0..=1_000_000_000).contains(&steps) {
+    fn step(&mut self, py: Python<'_>, #[pyo3(from_py_with = arg_steps)] steps: i64) -> PyResult<()> {
+        if !(0..=MAX_STEPS).contains(&steps) {
             return Err(invalid("steps", steps, "[0, 1e9]"));
         }
         let sim = &mut self.sim;
@@ -77,7 +174,7 @@ impl Simulator {
     }
 
     /// Advance by `duration` seconds, rounded to whole steps (GIL released).
-    fn run(&mut self, py: Python<'_>, duration: f64) -> PyResult<()> {
+    fn run(&mut self, py: Python<'_>, #[pyo3(from_py_with = arg_duration)] duration: f64) -> PyResult<()> {
         let sim = &mut self.sim;
         py.detach(|| sim.run_for(duration)).map_err(to_py)
     }
@@ -85,6 +182,12 @@ impl Simulator {
     #[getter]
     fn n(&self) -> usize {
         self.sim.robot().n
+    }
+    /// The divergence bounds the integration checks (docs/model.md §9): a dict of speed (m/s),
+    /// rate (rad/s), kinetic_energy (J), power (W) and lateral (m, inf: none).
+    #[getter]
+    fn bounds<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        bounds_dict(py, self.sim.bounds())
     }
     #[getter]
     fn dt(&self) -> f64 {
@@ -169,7 +272,7 @@ impl Simulator {
     }
 
     /// (theta_d, d theta_d / d eta, d^2 theta_d / d eta^2) of the designed trace at `eta`.
-    fn theta_d(&self, eta: f64) -> PyResult<(f64, f64, f64)> {
+    fn theta_d(&self, #[pyo3(from_py_with = arg_eta)] eta: f64) -> PyResult<(f64, f64, f64)> {
         if !eta.is_finite() {
             return Err(invalid("eta", eta, "finite"));
         }
@@ -181,9 +284,9 @@ impl Simulator {
     fn trace_curve<'py>(
         &self,
         py: Python<'py>,
-        eta_from: f64,
-        eta_to: f64,
-        ds: f64,
+        #[pyo3(from_py_with = arg_eta_from)] eta_from: f64,
+        #[pyo3(from_py_with = arg_eta_to)] eta_to: f64,
+        #[pyo3(from_py_with = arg_ds)] ds: f64,
     ) -> PyResult<Bound<'py, PyArray2<f64>>> {
         if !(eta_from.is_finite() && eta_to.is_finite() && eta_to > eta_from) {
             return Err(invalid("eta_to", eta_to, "finite and > eta_from"));
@@ -215,4 +318,15 @@ impl Simulator {
         out.set_item("sigma_min", d.control.sigma_min)?;
         Ok(out)
     }
+}
+
+/// The divergence bounds as Python sees them (see `Simulator.bounds`).
+pub(crate) fn bounds_dict<'py>(py: Python<'py>, b: &Bounds) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("speed", b.speed)?;
+    d.set_item("rate", b.rate)?;
+    d.set_item("kinetic_energy", b.kinetic_energy)?;
+    d.set_item("power", b.power)?;
+    d.set_item("lateral", b.lateral)?;
+    Ok(d)
 }
