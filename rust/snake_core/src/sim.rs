@@ -508,8 +508,13 @@ impl Simulator {
 
     /// Advance by `duration` seconds, rounded to whole steps.
     pub fn run_for(&mut self, duration: f64) -> SimResult<()> {
+        self.run_steps(self.steps_for(duration)?)
+    }
+
+    /// The whole steps `run_for(duration)` takes: duration / dt, rounded; `duration` in [0, 1e7] s.
+    pub fn steps_for(&self, duration: f64) -> SimResult<u64> {
         check_range("duration", duration, 0.0, 1e7)?;
-        self.run_steps((duration / self.dt).round() as u64)
+        Ok((duration / self.dt).round() as u64)
     }
 
     /// The n + 1 end points of the links, head tip first: link i spans points i and i + 1.

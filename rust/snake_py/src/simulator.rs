@@ -1,6 +1,8 @@
 //! The `Simulator` class: the controlled robot without Gymnasium, its state and diagnostics as numpy arrays.
 
 use numpy::{IntoPyArray, PyArray1, PyArray2};
+use std::time::{Duration, Instant};
+
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList, PyTuple};
 use snake_core::{Bounds, ControllerParams, Gait, IntegrationParams, RobotParams, Simulator as CoreSim};
@@ -80,6 +82,34 @@ fn arg_infeasible(v: &Bound<'_, PyAny>) -> PyResult<String> {
 const MAX_STEPS: i64 = 1_000_000_000;
 fn arg_steps(v: &Bound<'_, PyAny>) -> PyResult<i64> {
     count("steps", v, "[0, 1e9]")
+}
+
+/// How long `run_interruptibly` runs with the GIL released before it takes it back to check for
+/// signals (Python's handlers, KeyboardInterrupt, run only then).
+const SLICE: Duration = Duration::from_millis(50);
+/// Steps between looks at the clock within a slice.
+const STEPS_PER_LOOK: u64 = 64;
+
+/// Take `steps` RK4 steps of `sim`, the GIL released in slices of `SLICE` and taken back after
+/// each to run Python's signal handlers: an exception they raise (KeyboardInterrupt) stops the
+/// run on a whole step. A numerical error stops it at the last good step.
+fn run_interruptibly(py: Python<'_>, sim: &mut CoreSim, steps: u64) -> PyResult<()> {
+    let mut left = steps;
+    while left > 0 {
+        let done = py.detach(|| {
+            let start = Instant::now();
+            let mut done = 0;
+            while done < left && start.elapsed() < SLICE {
+                let k = (left - done).min(STEPS_PER_LOOK);
+                sim.run_steps(k)?;
+                done += k;
+            }
+            Ok(done)
+        });
+        left -= done.map_err(to_py)?;
+        py.check_signals()?;
+    }
+    Ok(())
 }
 
 #[pymethods]
@@ -163,20 +193,22 @@ impl Simulator {
         self.sim.cancel_switch();
     }
 
-    /// Advance `steps` RK4 steps (GIL released). On NumericalError the state is the last good one.
+    /// Advance `steps` RK4 steps (GIL released; Ctrl-C interrupts it, see `run`). On
+    /// NumericalError the state is the last good one.
     #[pyo3(signature = (steps=1))]
     fn step(&mut self, py: Python<'_>, #[pyo3(from_py_with = arg_steps)] steps: i64) -> PyResult<()> {
         if !(0..=MAX_STEPS).contains(&steps) {
             return Err(invalid("steps", steps, "[0, 1e9]"));
         }
-        let sim = &mut self.sim;
-        py.detach(|| sim.run_steps(steps as u64)).map_err(to_py)
+        run_interruptibly(py, &mut self.sim, steps as u64)
     }
 
-    /// Advance by `duration` seconds, rounded to whole steps (GIL released).
+    /// Advance by `duration` seconds, rounded to whole steps (GIL released). A signal (Ctrl-C:
+    /// KeyboardInterrupt) stops it within `SLICE` on a whole step: the state is that of the
+    /// steps taken, and a later `run` or `step` continues from it as an uninterrupted run would.
     fn run(&mut self, py: Python<'_>, #[pyo3(from_py_with = arg_duration)] duration: f64) -> PyResult<()> {
-        let sim = &mut self.sim;
-        py.detach(|| sim.run_for(duration)).map_err(to_py)
+        let steps = self.sim.steps_for(duration).map_err(to_py)?;
+        run_interruptibly(py, &mut self.sim, steps)
     }
 
     #[getter]
