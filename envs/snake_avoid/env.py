@@ -9,7 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from snake_avoid import _core
-from snake_avoid.scenarios import Scenario, sample
+from snake_avoid._core import InvalidParameterError, InvalidParameterTypeError
+from snake_avoid.scenarios import Scenario, number, sample, show
 
 #: Constructor arguments passed to the Rust core, with their defaults (units in the docstring).
 CORE_DEFAULTS: dict[str, Any] = _core.env_defaults()
@@ -41,21 +42,80 @@ def action_space() -> spaces.Box:
 
 
 def core_config(kwargs: dict[str, Any]) -> dict[str, Any]:
-    """The core's config dict: defaults overridden by `kwargs`; unknown names raise TypeError."""
-    unknown = set(kwargs) - set(CORE_DEFAULTS)
+    """The core's config dict: defaults overridden by `kwargs`; unknown names raise
+    InvalidParameterTypeError (a TypeError, as Python's own for an unknown argument). The core
+    checks every value's type and range."""
+    unknown = [k for k in kwargs if k not in CORE_DEFAULTS]
     if unknown:
-        raise TypeError(f"SnakeAvoid-v0 got unknown arguments {sorted(unknown)}; allowed: {sorted(CORE_DEFAULTS)}")
+        raise InvalidParameterTypeError(
+            f"SnakeAvoid-v0 got unknown arguments {show(unknown)}; allowed: {sorted(CORE_DEFAULTS)}"
+        )
     return {**CORE_DEFAULTS, **kwargs}
 
 
 def check_action(action: Any) -> tuple[float, float, float]:
-    """A finite action of shape (3,); values outside [-1, 1] are clipped by the core."""
-    a = np.asarray(action, dtype=np.float64)
+    """A finite action of shape (3,) (values outside [-1, 1] are clipped by the core): a float or
+    integer array, or a sequence of three real numbers (numpy scalars welcome). Anything else is
+    refused with InvalidParameterError naming the action: InvalidParameterTypeError (also a
+    TypeError) for booleans, strings, complex numbers and other types."""
+    if isinstance(action, np.ndarray) and action.dtype.kind in "fiu":
+        a = action.astype(np.float64, copy=False)
+    elif isinstance(action, np.ndarray) and action.dtype.kind != "O":
+        raise InvalidParameterTypeError(f"invalid action of dtype {action.dtype}: allowed real numbers")
+    elif isinstance(action, (str, bytes, dict)) or not hasattr(action, "__len__"):
+        raise InvalidParameterTypeError(f"invalid action = {show(action)}: allowed ({ACTION_DIM},) real numbers")
+    else:
+        items = list(action)
+        if len(items) != ACTION_DIM:
+            raise InvalidParameterError(f"invalid action shape ({len(items)},): allowed ({ACTION_DIM},)")
+        a = np.array([number(f"action[{i}]", x) for i, x in enumerate(items)])
     if a.shape != (ACTION_DIM,):
-        raise ValueError(f"invalid action shape {a.shape}: allowed ({ACTION_DIM},)")
+        raise InvalidParameterError(f"invalid action shape {a.shape}: allowed ({ACTION_DIM},)")
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"invalid action = {a.tolist()}: allowed finite values (clipped to [-1, 1])")
+        raise InvalidParameterError(f"invalid action = {a.tolist()}: allowed finite values (clipped to [-1, 1])")
     return float(a[0]), float(a[1]), float(a[2])
+
+
+def check_actions(actions: Any) -> np.ndarray:
+    """A vector env's actions as a float array (a float32 or float64 array as it is, an integer
+    array widened; the core checks the shape and finiteness), or refused as `check_action`
+    refuses: each entry of a nested sequence a real number."""
+    if isinstance(actions, np.ndarray) and actions.dtype.kind in "fiu":
+        return actions if actions.dtype in (np.float64, np.float32) else actions.astype(np.float64)
+    if isinstance(actions, np.ndarray) and actions.dtype.kind != "O":
+        raise InvalidParameterTypeError(f"invalid actions of dtype {actions.dtype}: allowed real numbers")
+    try:
+        if isinstance(actions, (str, bytes)) or any(isinstance(row, (str, bytes)) for row in actions):
+            raise TypeError
+        rows = [list(row) for row in actions]
+    except TypeError:
+        raise InvalidParameterTypeError(
+            f"invalid actions = {show(actions)}: allowed (num_envs, {ACTION_DIM}) real numbers"
+        ) from None
+    return np.array([[number(f"actions[{i}][{j}]", x) for j, x in enumerate(row)] for i, row in enumerate(rows)])
+
+
+def check_seed(seed: Any) -> int | None:
+    """A reset seed: None or a non-negative integer (numpy's too), as Gymnasium takes it."""
+    if seed is None:
+        return None
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise InvalidParameterTypeError(f"invalid seed = {show(seed)}: allowed None or an integer >= 0")
+    if seed < 0:
+        raise InvalidParameterError(f"invalid seed = {show(seed)}: allowed None or an integer >= 0")
+    return int(seed)
+
+
+def check_options(options: Any, allowed: tuple[str, ...]) -> dict[str, Any]:
+    """Reset options: None or a dict with keys among `allowed`."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise InvalidParameterTypeError(f"invalid options = {show(options)}: allowed None or a dict")
+    unknown = [k for k in options if k not in allowed]
+    if unknown:
+        raise InvalidParameterError(f"invalid reset options {show(unknown)}: allowed {list(allowed)}")
+    return options
 
 
 class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -130,9 +190,23 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     - `reward_clearance` = -`reward_clearance_weight` x max(0, `clearance_margin` - the step's
       smallest body clearance) (m): a near-miss penalty, 0 by default (training shapes with it);
     - `reward_axis_peak` = -`reward_axis_peak_weight` x the growth this step of the episode's
-      largest |axis offset| (m): the peak detour, charged when it happens, 0 by default.
+      largest |axis offset| (m): the peak detour, charged when it happens, 0 by default;
+    - `reward_failure` = -`reward_failure_weight` (default 10) in the step that ends the episode
+      with a numerical failure (see Episode End).
     Joint torques are limited to `torque_limit` and a near-singular input matrix ends the episode,
     so crawling nearly straight past everything is not a way out.
+
+    Every step's reward, a failing one's included, lies in `env.unwrapped.reward_range` =
+    (r_min, r_max), for every accepted setting (docs/model.md §9). With the divergence bounds'
+    head speed S = 10 `speed`, joint power P, lateral bound X = 1e4 m, a step of
+    T = `decision_steps` x `dt` s, D = X + S `dt` + (2 `n` + 1) `l` + `half_width` (the deepest
+    a body point can lie inside a wall or obstacle) and the weights w:
+
+        r_max = (w_progress + w_axis X + w_path) S T + w_success
+        r_min = -(w_progress + w_axis X + w_path) S T - w_contact - w_energy P T
+                - w_clearance (clearance_margin + D) - w_axis_peak X - w_failure
+
+    (each widened by 1e-9 of itself for round-off). At the defaults: [-1.0e4, 1.0e4].
 
     ## Starting State
     A scenario is drawn from `scenario_family` (with `scenario_kwargs`; SnakeAvoid-v1: `dense`,
@@ -143,8 +217,19 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode End
     - Termination: success (the whole body is past the last obstacle), contact (if
-      `terminate_on_contact`), or a numerical failure (`info["numerical_failure"]`; the
-      observation and reward stay finite).
+      `terminate_on_contact`), or a numerical failure (`info["numerical_failure"]`).
+    - A numerical failure is a near-singular input matrix (a nearly straight body), a non-finite
+      state, or a divergence: a state beyond the bounds derived from the robot's parameters
+      (docs/model.md §9), checked at every RK4 stage and step end: head speed
+      |v| <= S = 10 `speed`, head link rate |omega| <= S x 1.5 x pi / (2 x 0.1 m) (the sharpest
+      gait's curvature), kinetic energy <= n/2 (m S^2 + J omega_max^2), joint power
+      sum |u phidot| <= that energy x (omega_max + alpha + sqrt(beta) + vartheta + sqrt(xi)) + the
+      links' friction at those speeds, and the head and the trace's axis within X = 1e4 m of the
+      course line (`env.unwrapped.core.bounds` lists them). It is detected in the RK4 step where it
+      happens and ends the episode there: the state and the observation are those of the last
+      good step (finite, within the observation's bounds), the step's reward terms are those up
+      to it plus the failure penalty, and `core.stats()["error"]` says what failed. A valid
+      (finite) action never raises, also when the diverging state could not take its switch.
     - Truncation: `max_episode_steps` of the registration (v1: 400 steps = 200 s; v0: 200).
 
     ## Arguments
@@ -173,9 +258,13 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         **kwargs: Any,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise _core.InvalidParameterError(
-                f"invalid render_mode = {render_mode!r}: allowed {self.metadata['render_modes']} or None"
+            raise (InvalidParameterError if isinstance(render_mode, str) else InvalidParameterTypeError)(
+                f"invalid render_mode = {show(render_mode)}: allowed {self.metadata['render_modes']} or None"
             )
+        if not isinstance(scenario_family, str):
+            raise InvalidParameterTypeError(f"invalid scenario_family = {show(scenario_family)}: allowed a string")
+        if scenario_kwargs is not None and not isinstance(scenario_kwargs, dict):
+            raise InvalidParameterTypeError(f"invalid scenario_kwargs = {show(scenario_kwargs)}: allowed a dict")
         self._kwargs = dict(kwargs)
         self.scenario_family = scenario_family
         self.scenario_kwargs = dict(scenario_kwargs or {})
@@ -206,6 +295,13 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         """The Rust environment (body points, trace curve, stats)."""
         return self._core
 
+    @property
+    def reward_range(self) -> tuple[float, float]:
+        """(r_min, r_max): every step's reward lies in this range, numerical failures included
+        (from the divergence bounds and the weights; see Rewards in the class docstring)."""
+        lo, hi = self._core.reward_range
+        return float(lo), float(hi)
+
     def encode_action(self, w: float, L: float, at: float | None = None) -> np.ndarray:
         """The action that switches to (w, L) after fraction `at` of the interval (None: no switch)."""
         return np.array(self._core.encode_action(w, L, at), dtype=np.float32)
@@ -213,17 +309,12 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        # Everything is checked before the generator is reseeded: a refused reset changes nothing.
+        seed = check_seed(seed)
+        options = check_options(options, RESET_OPTION_KEYS)
+        pinned = Scenario.from_dict(options["scenario"]) if "scenario" in options else None
         super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - set(RESET_OPTION_KEYS)
-        if unknown:
-            raise _core.InvalidParameterError(
-                f"invalid reset options {sorted(unknown)}: allowed {list(RESET_OPTION_KEYS)}"
-            )
-        if "scenario" in options:
-            scenario = Scenario.from_dict(options["scenario"])
-        else:
-            scenario = sample(self.scenario_family, self.np_random, self.scenario_kwargs)
+        scenario = pinned if pinned is not None else sample(self.scenario_family, self.np_random, self.scenario_kwargs)
         obs = self._core.reset(*scenario.core())
         self.scenario = scenario
         self._actions = []

@@ -61,6 +61,9 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
+import re
+import reprlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,7 +72,7 @@ from typing import Any, Literal
 import numpy as np
 
 from snake_avoid import _core
-from snake_avoid._core import InvalidParameterError
+from snake_avoid._core import InvalidParameterError, InvalidParameterTypeError
 
 _NAMES, _DENSE = _core.scenario_families()
 #: Every family's name, as the core knows them.
@@ -93,19 +96,36 @@ CORRIDOR_WIDTH: tuple[float, float] = _RANGES["corridor_width"]
 SLALOM_COUNT: int = _RANGES["slalom_count"]
 SLALOM_FIRST_Y: tuple[float, float] = _RANGES["slalom_first_y"]
 SLALOM_SPACING: tuple[float, float] = _RANGES["slalom_spacing"]
+#: The most obstacles a scenario can have (the core's limit).
+MAX_OBSTACLES: int = _RANGES["max_obstacles"]
+
+
+_REPR = reprlib.Repr()
+_REPR.maxstring = _REPR.maxother = 60
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = 4
+_REPR.maxlong = 40
+
+
+def show(value: Any) -> str:
+    """`value` as an error message shows it: a short repr (long strings, lists and numbers cut)."""
+    return _REPR.repr(value)
 
 
 def number(name: str, value: Any) -> float:
-    """`value` as a float if it is a real number (ints and numpy scalars welcome; booleans,
-    strings and complex numbers refused, as are non-finite values)."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise InvalidParameterError(f"invalid {name} = {value!r:.80}: allowed a finite number")
+    """`value` as a float if it is a finite real number: ints (of any size) and numpy scalars
+    welcome; booleans, strings, complex numbers and other types refused with
+    InvalidParameterTypeError (an InvalidParameterError and a TypeError), non-finite values (an
+    int too large for a float included) with InvalidParameterError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InvalidParameterTypeError(
+            f"invalid {name} = {show(value)} (a {type(value).__name__}): allowed a finite number"
+        )
     try:
         x = float(value)
     except OverflowError:
         x = math.inf
     if not math.isfinite(x):
-        raise InvalidParameterError(f"invalid {name} = {value!r:.80}: allowed a finite number")
+        raise InvalidParameterError(f"invalid {name} = {show(value)}: allowed a finite number")
     return x
 
 
@@ -132,21 +152,23 @@ class Obstacle:
     @staticmethod
     def from_dict(d: dict[str, Any]) -> Obstacle:
         if not isinstance(d, dict):
-            raise InvalidParameterError(f"invalid obstacle = {d!r}: allowed a dict")
+            raise InvalidParameterTypeError(f"invalid obstacle = {show(d)}: allowed a dict")
         shape = d.get("shape")
         required = {"rect": ("x", "y", "width", "depth"), "circle": ("x", "y", "radius")}
+        if not isinstance(shape, str):
+            raise InvalidParameterTypeError(f"invalid obstacle.shape = {show(shape)}: allowed 'rect' or 'circle'")
         if shape not in required:
-            raise InvalidParameterError(f"invalid obstacle.shape = {shape!r}: allowed 'rect' or 'circle'")
+            raise InvalidParameterError(f"invalid obstacle.shape = {show(shape)}: allowed 'rect' or 'circle'")
         allowed = {"shape", *required[shape]}
-        unknown = set(d) - allowed
+        unknown = [k for k in d if k not in allowed]
         if unknown:
-            raise InvalidParameterError(f"invalid obstacle keys {sorted(unknown)}: allowed {sorted(allowed)}")
+            raise InvalidParameterError(f"invalid obstacle keys {show(unknown)}: allowed {sorted(allowed)}")
         values = {}
         for k in required[shape]:
             if k not in d:
                 raise InvalidParameterError(f"missing obstacle.{k} for a {shape}")
             values[k] = number(f"obstacle.{k}", d[k])
-        return Obstacle(shape=shape, **values)
+        return Obstacle(shape="rect" if shape == "rect" else "circle", **values)
 
     def core(self) -> tuple[str, float, float, float, float]:
         """The tuple the Rust core takes: (kind, x, y, width or radius, depth)."""
@@ -175,26 +197,31 @@ class Scenario:
         }
 
     @staticmethod
-    def from_dict(d: dict[str, Any]) -> Scenario:
-        """Validate and convert a dict (see the module docstring); raises InvalidParameterError."""
+    def from_dict(d: dict[str, Any], max_obstacles: int | None = None) -> Scenario:
+        """Validate and convert a dict (see the module docstring); raises InvalidParameterError
+        (InvalidParameterTypeError, also a TypeError, for a value of the wrong type). At most
+        `max_obstacles` obstacles (default and upper limit: the core's, MAX_OBSTACLES)."""
         if isinstance(d, Scenario):
             return d
         if not isinstance(d, dict):
-            raise InvalidParameterError(f"invalid scenario = {d!r}: allowed a dict")
-        unknown = set(d) - set(Scenario.KEYS)
+            raise InvalidParameterTypeError(f"invalid scenario = {show(d)}: allowed a dict")
+        unknown = [k for k in d if k not in Scenario.KEYS]
         if unknown:
-            raise InvalidParameterError(f"invalid scenario keys {sorted(unknown)}: allowed {list(Scenario.KEYS)}")
+            raise InvalidParameterError(f"invalid scenario keys {show(unknown)}: allowed {list(Scenario.KEYS)}")
         if "obstacles" not in d:
             raise InvalidParameterError("missing scenario key 'obstacles' (a list of obstacle dicts)")
         obstacles = d["obstacles"]
-        if not isinstance(obstacles, (list, tuple)) or not obstacles:
-            raise InvalidParameterError(
-                f"invalid scenario.obstacles = {obstacles!r:.80}: allowed a non-empty list of obstacle dicts"
+        if not isinstance(obstacles, (list, tuple)):
+            raise InvalidParameterTypeError(
+                f"invalid scenario.obstacles = {show(obstacles)}: allowed a non-empty list of obstacle dicts"
             )
+        limit = MAX_OBSTACLES if max_obstacles is None else min(max_obstacles, MAX_OBSTACLES)
+        if not 1 <= len(obstacles) <= limit:
+            raise InvalidParameterError(f"invalid scenario.obstacles: {len(obstacles)} obstacles, allowed 1 to {limit}")
         width = d.get("corridor_width")
         family = d.get("family", "custom")
         if not isinstance(family, str):
-            raise InvalidParameterError(f"invalid family = {family!r:.80}: allowed a string")
+            raise InvalidParameterTypeError(f"invalid family = {show(family)}: allowed a string")
         scenario = Scenario(
             obstacles=tuple(Obstacle.from_dict(o) for o in obstacles),
             corridor_width=None if width is None else number("corridor_width", width),
@@ -243,21 +270,99 @@ def save(scenarios: Sequence[Scenario], path: str | Path) -> None:
     Path(path).write_text(json.dumps([s.to_dict() for s in scenarios], indent=1))
 
 
-def load(path: str | Path) -> list[Scenario]:
-    data = json.loads(Path(path).read_text())
+@dataclass(frozen=True)
+class FileLimits:
+    """What `load` accepts from a scenario file. A file beyond a limit is refused with an
+    InvalidParameterError that names the file and the limit, before it is parsed (size, nesting)
+    or before its scenarios are built (count, obstacles)."""
+
+    #: The file's size, bytes (at most this much is read: an endless file is refused too).
+    max_bytes: int = 64 * 2**20
+    #: Scenarios in the file.
+    max_scenarios: int = 100_000
+    #: Obstacles in one scenario (at most the core's MAX_OBSTACLES).
+    max_obstacles: int = 64
+    #: Nesting of JSON arrays and objects (a scenario file needs 4: the list, a scenario, its
+    #: obstacle list, an obstacle).
+    max_depth: int = 8
+
+
+#: The limits `load` applies unless given others.
+FILE_LIMITS = FileLimits()
+
+
+def _nesting(text: str) -> int:
+    """The deepest nesting of JSON arrays and objects in `text`, brackets inside strings not
+    counted (linear in the text, with no recursion)."""
+    bare = _JSON_STRING.sub("", text).encode()
+    steps = np.frombuffer(bare, dtype=np.uint8)
+    depth = np.cumsum(np.isin(steps, _OPEN).astype(np.int64) - np.isin(steps, _CLOSE))
+    return int(depth.max()) if depth.size else 0
+
+
+_JSON_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+_OPEN = np.frombuffer(b"[{", dtype=np.uint8)
+_CLOSE = np.frombuffer(b"]}", dtype=np.uint8)
+
+
+def load(path: str | Path, limits: FileLimits = FILE_LIMITS) -> list[Scenario]:
+    """The scenarios of a file `save` wrote (a JSON list of scenario dicts), within `limits`.
+    Every refusal is an InvalidParameterError naming the file (and the limit, if one is hit)."""
+    path = Path(path)
+
+    def refuse(why: str) -> InvalidParameterError:
+        return InvalidParameterError(f"invalid scenario file {show(str(path))}: {why}")
+
+    try:
+        with path.open("rb") as f:
+            raw = f.read(limits.max_bytes + 1)
+    except OSError as e:
+        raise refuse(f"cannot be read ({e.strerror or e})") from None
+    if len(raw) > limits.max_bytes:
+        raise refuse(f"more than max_bytes = {limits.max_bytes} bytes (FileLimits)")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise refuse(f"not UTF-8 text (byte {e.start})") from None
+    depth = _nesting(text)
+    if depth > limits.max_depth:
+        raise refuse(f"nested {depth} deep, more than max_depth = {limits.max_depth} (FileLimits)")
+    try:
+        # Every number a float (a scenario holds no integers): no limit on an integer's digits.
+        data = json.loads(text, parse_int=float)
+    except (ValueError, RecursionError) as e:
+        raise refuse(f"not JSON ({show(str(e))})") from None
     if not isinstance(data, list):
-        raise InvalidParameterError(f"invalid scenario file {path}: allowed a JSON list of scenario dicts")
-    return [Scenario.from_dict(d) for d in data]
+        raise refuse("allowed a JSON list of scenario dicts")
+    if len(data) > limits.max_scenarios:
+        raise refuse(f"{len(data)} scenarios, more than max_scenarios = {limits.max_scenarios} (FileLimits)")
+    scenarios = []
+    for i, d in enumerate(data):
+        obstacles = d.get("obstacles") if isinstance(d, dict) else None
+        if isinstance(obstacles, list) and len(obstacles) > limits.max_obstacles:
+            raise refuse(
+                f"scenario {i} has {len(obstacles)} obstacles, more than max_obstacles = "
+                f"{limits.max_obstacles} (FileLimits)"
+            )
+        try:
+            scenarios.append(Scenario.from_dict(d, limits.max_obstacles))
+        except InvalidParameterError as e:
+            raise type(e)(f"invalid scenario file {show(str(path))}: scenario {i}: {e}") from None
+    return scenarios
 
 
 __all__ = [
     "DENSE_DEFAULTS",
     "DENSE_PARAMETERS",
     "FAMILIES",
+    "FILE_LIMITS",
+    "MAX_OBSTACLES",
+    "FileLimits",
     "Obstacle",
     "Scenario",
     "draw_set",
     "load",
+    "number",
     "sample",
     "save",
 ]

@@ -21,7 +21,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from snake_avoid import _core
-from snake_avoid.env import RESET_OPTION_KEYS, action_space, core_config, observation_fields, observation_space
+from snake_avoid.env import (
+    RESET_OPTION_KEYS,
+    action_space,
+    check_actions,
+    check_options,
+    check_seed,
+    core_config,
+    observation_fields,
+    observation_space,
+)
 from snake_avoid.scenarios import Scenario, sample
 
 AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
@@ -32,10 +41,10 @@ NEXT_STEP_RESET_STALE = ("min_clearance", "episode_min_clearance")
 
 def core_actions(actions: Any) -> np.ndarray:
     """`actions` as the core's autoreset steps take them: a float64 or float32 array (the core
-    widens float32 exactly), anything else converted to float64."""
+    widens float32 exactly), anything else checked and converted to float64 (`check_actions`)."""
     if isinstance(actions, np.ndarray) and actions.dtype in (np.float64, np.float32):
         return actions
-    return np.asarray(actions, dtype=np.float64)
+    return check_actions(actions)
 
 
 def pcg64_state(rng: np.random.Generator) -> tuple[int, int, bool, int]:
@@ -153,7 +162,9 @@ class SnakeAvoidVectorEnv(VectorEnv):
         threads = num_threads if num_threads is not None else min(os.cpu_count() or 1, num_envs)
         if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 256:
             raise _core.InvalidParameterError(f"invalid num_threads = {threads!r}: allowed [1, 256]")
-        if max_episode_steps is not None and not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
+        if max_episode_steps is not None and not (
+            isinstance(max_episode_steps, int) and not isinstance(max_episode_steps, bool) and max_episode_steps >= 1
+        ):
             raise _core.InvalidParameterError(
                 f"invalid max_episode_steps = {max_episode_steps!r}: allowed None or >= 1"
             )
@@ -208,20 +219,18 @@ class SnakeAvoidVectorEnv(VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        if isinstance(seed, int) or seed is None:
-            seeds: list[int | None] = [None if seed is None else seed + i for i in range(self.num_envs)]
+        if not isinstance(seed, (list, tuple)):
+            first_seed = check_seed(seed)
+            seeds: list[int | None] = [None if first_seed is None else first_seed + i for i in range(self.num_envs)]
         else:
-            seeds = list(seed)
+            seeds = [check_seed(s) for s in seed]
             if len(seeds) != self.num_envs:
                 raise _core.InvalidParameterError(f"invalid len(seed) = {len(seeds)}: allowed {self.num_envs}")
-        options = options or {}
-        unknown = set(options) - {*RESET_OPTION_KEYS, "reset_mask"}
-        if unknown:
-            raise _core.InvalidParameterError(
-                f"invalid reset options {sorted(unknown)}: allowed {[*RESET_OPTION_KEYS, 'reset_mask']}"
-            )
+        options = check_options(options, (*RESET_OPTION_KEYS, "reset_mask"))
         # Everything is checked before anything changes.
-        mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)), dtype=bool)
+        mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)))
+        if mask.dtype != np.bool_:
+            raise _core.InvalidParameterTypeError(f"invalid reset_mask of dtype {mask.dtype}: allowed bools")
         if mask.shape != (self.num_envs,):
             raise _core.InvalidParameterError(f"invalid reset_mask of shape {mask.shape}: allowed ({self.num_envs},)")
         pinned = options.get("scenario")

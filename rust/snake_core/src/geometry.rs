@@ -124,6 +124,9 @@ pub struct Scenario {
 }
 
 impl Scenario {
+    /// The most obstacles a scenario can have.
+    pub const MAX_OBSTACLES: usize = 64;
+
     pub fn new(corridor_half_width: Option<f64>, mut obstacles: Vec<Obstacle>) -> SimResult<Self> {
         Self::check(corridor_half_width, &obstacles)?;
         sort_by_y(&mut obstacles);
@@ -141,11 +144,11 @@ impl Scenario {
         if let Some(w) = corridor_half_width {
             check_range("corridor_width", 2.0 * w, 0.2, 1e3)?;
         }
-        if obstacles.len() > 64 {
+        if obstacles.len() > Self::MAX_OBSTACLES {
             return Err(SimError::InvalidParam {
                 name: "obstacles",
                 value: format!("{} obstacles", obstacles.len()),
-                allowed: "at most 64".into(),
+                allowed: format!("at most {}", Self::MAX_OBSTACLES),
             });
         }
         obstacles.iter().try_for_each(Obstacle::validate)

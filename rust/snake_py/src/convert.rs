@@ -189,8 +189,8 @@ pub(crate) fn check_scenario(corridor_width: Option<f64>, obstacles: Vec<Obstacl
     snake_core::sim::check_phase(phase).map_err(to_py)
 }
 
-/// The ranges the scenario families draw from: {name: (low, high)}, with `rect_probability`
-/// and `slalom_count`.
+/// The ranges the scenario families draw from: {name: (low, high)}, with `rect_probability`,
+/// `slalom_count` and `max_obstacles` (the most obstacles a scenario can have).
 #[pyfunction]
 pub(crate) fn scenario_ranges(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     let d = PyDict::new(py);
@@ -199,6 +199,7 @@ pub(crate) fn scenario_ranges(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     }
     d.set_item("rect_probability", scenarios::RECT_PROBABILITY)?;
     d.set_item("slalom_count", scenarios::SLALOM_COUNT)?;
+    d.set_item("max_obstacles", Scenario::MAX_OBSTACLES)?;
     Ok(d)
 }
 
