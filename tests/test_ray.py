@@ -21,6 +21,7 @@ from typing import Any
 
 import pytest
 import ray  # a missing Ray fails this module: pip install ".[ray]"
+import yaml
 
 from snake_avoid import distributed
 from snake_avoid.evaluation import evaluate
@@ -171,3 +172,119 @@ def test_an_unreachable_cluster_is_named_within_30_seconds(tmp_path: Path) -> No
     assert time.perf_counter() - start < 30
     assert result.returncode != 0 and f"Ray cluster at {address} is unreachable" in result.stderr
     assert not (tmp_path / "report.json").exists()
+
+
+# ------------------------------------------------------------------------------------ sweeps
+
+TINY_SWEEP = """
+name: tiny
+runs_dir: {runs}
+seeds: [1, 2]
+args:
+  total_timesteps: 256
+  n_envs: 2
+  eval_freq: 128
+  eval_episodes: 2
+  overrides: [n_steps=64, batch_size=64, n_epochs=1, pretrain=null]
+search_space:
+  ent_coef: {{uniform: [0.0, 0.01]}}
+resources: {{torch_threads: 1, num_threads: 1}}
+scheduler: {{grace_period: 128}}
+"""
+
+RUN_FOLDER = (
+    "config.yml",
+    "model.zip",
+    "vecnormalize.pkl",
+    "timing.yml",
+    "evaluations.npz",
+    "best/best_model.zip",
+    "best/vecnormalize.pkl",
+    "best/policy/policy.json",
+    "policy/policy.json",
+    "policy/weights.pt",
+    "policy/normalization.npz",
+)
+
+
+def test_a_two_trial_sweep_leaves_two_complete_run_folders(
+    ray_cluster: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from train import sweep
+
+    config = tmp_path / "sweep.yml"
+    config.write_text(TINY_SWEEP.format(runs=tmp_path / "runs"))
+    sweep.main(["--config", str(config)])
+    assert "wrote" in capsys.readouterr().out
+    folder = tmp_path / "runs" / "tiny"
+    rows = json.loads((folder / "summary.json").read_text())
+    assert [r["seed"] for r in rows] == [1, 2] and {r["status"] for r in rows} == {"finished"}
+    assert (folder / "summary.csv").read_text().splitlines()[0] == ",".join(sweep.SUMMARY_COLUMNS)
+    for row in rows:
+        run = Path(row["run"])
+        assert run.parent == folder / "runs"
+        assert run.name.startswith(f"SnakeAvoid-v0__tiny-{row['trial']}__{row['seed']}__")
+        for name in RUN_FOLDER:
+            assert (run / name).exists(), f"{run.name}/{name}"
+        assert any((run / "tb").rglob("events.out.tfevents.*"))
+        recorded = yaml.safe_load((run / "config.yml").read_text())
+        # The trial's draw reached the training, and it ran with the threads it reserved.
+        assert recorded["hyperparams"]["ent_coef"] == row["config"]["ent_coef"]
+        assert recorded["args"]["seed"] == row["seed"]
+        assert (recorded["args"]["torch_threads"], recorded["args"]["num_threads"]) == (1, 1)
+        assert recorded["command"].startswith("python -m train.ppo ") and "--seed" in recorded["command"]
+        assert row["timesteps"] >= 256 and 0 <= row["success"] <= 1 and row["trial_seconds"] > 0
+
+
+def test_asha_stops_the_trailing_trials_and_resume_keeps_the_finished_sweep(
+    ray_cluster: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from train import sweep
+
+    def fake_trial(config: dict[str, Any], sweep: Any) -> None:
+        """A trial that trains nothing: seed 1 succeeds at every evaluation, the others never.
+        (Nested: Ray pickles it by value, since the workers cannot import this module.)"""
+        from ray import tune
+
+        for steps in (128, 256, 384, 512):
+            success = 1.0 if config["seed"] == 1 else 0.0
+            tune.report({"success": success, "best_success": success, "timesteps": steps, "finished": False})
+            time.sleep(0.1)
+        tune.report({"success": 1.0, "best_success": 1.0, "timesteps": 640, "run": "-", "finished": True})
+
+    config = tmp_path / "sweep.yml"
+    text = TINY_SWEEP.format(runs=tmp_path / "runs").replace("seeds: [1, 2]", "seeds: [1, 2, 3]")
+    config.write_text(text.replace("total_timesteps: 256", "total_timesteps: 640"))
+    monkeypatch.setattr(sweep, "run_trial", fake_trial)
+    with pytest.raises(SystemExit, match="--resume: no sweep to continue"):
+        sweep.main(["--config", str(config), "--resume"])
+    rows = sweep.run_sweep(sweep.load_sweep(config))
+    assert [r["status"] for r in rows] == ["finished", *["stopped early at 128 of 640 steps"] * 2]
+    with pytest.raises(SystemExit, match="holds a sweep already: pass --resume"):
+        sweep.main(["--config", str(config)])
+    assert sweep.run_sweep(sweep.load_sweep(config), resume=True) == rows
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("name: x\nsedes: [1]", "sedes: unknown key"),
+        ("name: x\nargs: {total_steps: 5}", "args.total_steps: not an argument of train.ppo"),
+        ("name: x\nargs: {seed: 5}", "args.seed: set by the sweep"),
+        ("name: x\nsearch_space: {ent_coef: {normal: [0, 1]}}", "search_space.ent_coef: .* allowed a value or one of"),
+        ("name: x\nsearch_space: {ent_coef: {uniform: [1, 0]}}", r"search_space.ent_coef.uniform: \[1, 0\]"),
+        ("name: x\nsearch_space: {not_a_key: {grid: [1, 2]}}", "search_space.not_a_key: unknown hyperparameter"),
+        ("name: x\nresources: {gpus: 1}", "resources.gpus: unknown key"),
+        ("name: x\nargs: {eval_freq: 0}", "args.eval_freq: the scheduler needs the periodic evaluation"),
+        ("seeds: [1]", "name: None: allowed a folder name"),
+        ("name: [x", "not YAML"),
+    ],
+)
+def test_a_bad_sweep_file_is_named_with_its_key(tmp_path: Path, text: str, message: str) -> None:
+    from train import sweep
+
+    config = tmp_path / "bad.yml"
+    config.write_text(text + "\n")
+    with pytest.raises(SystemExit, match=message):
+        sweep.main(["--config", str(config)])
