@@ -278,11 +278,13 @@ def table(summaries: dict[str, dict[str, Any]]) -> str:
 
 
 def paired_table(pairs: Sequence[dict[str, Any]]) -> str:
-    lines = [f"{'a':>12} {'b':>12} {'both':>6} {'only a':>7} {'only b':>7} {'neither':>8} {'McNemar p':>10}"]
+    """The printed paired comparisons: both succeed, only a, only b, neither, exact McNemar p."""
+    w = max([9, *(len(p[k]) for p in pairs for k in ("a", "b"))])
+    lines = [f"{'a':<{w}}  {'b':<{w}}  {'both':>6} {'only a':>7} {'only b':>7} {'neither':>8} {'McNemar p':>10}"]
     for p in pairs:
         lines.append(
-            f"{p['a'][:12]:>12} {p['b'][:12]:>12} {p['both_succeed']:>6} {p['only_a']:>7} {p['only_b']:>7} "
-            f"{p['both_fail']:>8} {p['mcnemar_p']:>10.4f}"
+            f"{p['a']:<{w}}  {p['b']:<{w}}  {p['both_succeed']:>6} {p['only_a']:>7} {p['only_b']:>7} "
+            f"{p['both_fail']:>8} {p['mcnemar_p']:>10.2g}"
         )
     return "\n".join(lines)
 
