@@ -503,3 +503,61 @@ def test_sb3_ppo_learns_a_few_hundred_steps() -> None:
     assert all({"r", "l"} <= set(ep) for ep in model.ep_info_buffer)
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (4, 3)
+
+
+def test_sb3_adapter_methods_and_attributes_act_on_the_chosen_sub_envs() -> None:
+    """SB3's VecEnv conventions: env_method, get_attr and set_attr on the sub-envs that
+    `indices` selects (one result per sub-env), the batch's own attributes shared."""
+    from snake_avoid.sb3 import NativeVecEnv
+
+    venv = NativeVecEnv(3, seed=2)
+    venv.reset()
+    single = gym.make("SnakeAvoid-v0").unwrapped
+    expected = single.encode_action(0.6, 2.0, 0.4)
+    for indices, count in ((None, 3), ([0, 2], 2), (1, 1), (range(2), 2)):
+        actions = venv.env_method("encode_action", 0.6, 2.0, indices=indices, at=0.4)
+        assert len(actions) == count
+        for a in actions:
+            assert_identical(a, expected)
+    decoded = single.core.decode_action(tuple(map(float, expected)))
+    assert venv.env_method("decode_action", expected, indices=[0]) == [decoded]
+    venv.set_attr("curriculum_level", 3, indices=[1])
+    assert venv.get_attr("curriculum_level", indices=[1]) == [3]
+    with pytest.raises(AttributeError):
+        venv.get_attr("curriculum_level", indices=[0])  # set on sub-env 1 only
+    venv.set_attr("curriculum_level", 5)
+    assert venv.get_attr("curriculum_level") == [5, 5, 5]
+    assert venv.get_attr("dt") == [0.5] * 3 and venv.get_attr("render_mode", [2]) == [None]
+    assert venv.get_attr("observation_space", 0) == [venv.observation_space]
+    assert venv.get_attr("scenario") == venv.venv.scenarios
+    assert venv.env_method("stats", indices=2)[0]["steps"] == venv.venv.episode_stats(2)["steps"]
+    with pytest.raises(AttributeError, match="every sub-env"):
+        venv.env_method("step", np.zeros(3), indices=[0])
+    # A sub-env's reset restarts it alone, as a single env reset with that seed.
+    venv.step(np.zeros((3, 3)))
+    steps_before = [venv.venv.episode_stats(i)["steps"] for i in range(3)]
+    ((obs, info),) = venv.env_method("reset", seed=11, indices=[1])
+    expected_obs, expected_info = gym.make("SnakeAvoid-v0").reset(seed=11)
+    assert_identical(obs, expected_obs)
+    assert info["clearance"] == expected_info["clearance"]
+    assert [venv.venv.episode_stats(i)["steps"] for i in range(3)] == [steps_before[0], 0, steps_before[2]]
+
+
+def test_sb3_adapter_counts_as_monitor_wrapped_and_evaluate_policy_does_not_warn() -> None:
+    import warnings
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.monitor import Monitor
+
+    from snake_avoid.sb3 import NativeVecEnv
+
+    venv = NativeVecEnv(2, seed=0, max_episode_steps=20)
+    assert venv.env_is_wrapped(Monitor) == [True, True] and venv.env_is_wrapped(Monitor, indices=[1]) == [True]
+    assert venv.env_is_wrapped(gym.wrappers.TimeLimit) == [True, True]
+    assert venv.env_is_wrapped(gym.wrappers.RecordVideo) == [False, False]
+    model = PPO("MlpPolicy", venv, n_steps=8, batch_size=8, device="cpu", seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # evaluate_policy warns when it finds no Monitor
+        rewards, lengths = evaluate_policy(model, venv, n_eval_episodes=4, return_episode_rewards=True)
+    assert len(rewards) == 4 and all(1 <= n <= 20 for n in lengths)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -48,6 +49,11 @@ def core_config(kwargs: dict[str, Any]) -> dict[str, Any]:
     return {**CORE_DEFAULTS, **kwargs}
 
 
+def body_length(config: dict[str, Any]) -> float:
+    """The robot's length in metres (n links of length 2 l)."""
+    return 2.0 * float(config["l"]) * int(config["n"])
+
+
 def check_action(action: Any) -> tuple[float, float, float]:
     """A finite action of shape (3,); values outside [-1, 1] are clipped by the core."""
     a = np.asarray(action, dtype=np.float64)
@@ -56,6 +62,85 @@ def check_action(action: Any) -> tuple[float, float, float]:
     if not np.all(np.isfinite(a)):
         raise ValueError(f"invalid action = {a.tolist()}: allowed finite values (clipped to [-1, 1])")
     return float(a[0]), float(a[1]), float(a[2])
+
+
+#: Constructor arguments of the frames (not the core's), with their defaults: the camera
+#: (`render_view`: "follow", "scenario" or a frame height in metres) and the frame's
+#: (width, height) in pixels (`render_size`). See `camera_frame`.
+RENDER_DEFAULTS: dict[str, Any] = {"render_view": "follow", "render_size": (480, 480)}
+
+#: The follow camera's frame spans FOLLOW_SPAN body lengths of course, its bottom edge
+#: FOLLOW_BEHIND body lengths behind the body's middle: the tail just inside the bottom edge,
+#: more than one body length of course ahead of the head (the body spans at most one length).
+FOLLOW_SPAN, FOLLOW_BEHIND = 2.2, 0.6
+
+
+def render_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """`kwargs` split into the checked frame arguments (`RENDER_DEFAULTS` filled in) and the rest."""
+    given = {k: kwargs[k] for k in RENDER_DEFAULTS if k in kwargs}
+    out = {**RENDER_DEFAULTS, **given}
+    check_render_view(out["render_view"])
+    size = out["render_size"]
+    if not (
+        isinstance(size, (tuple, list))
+        and len(size) == 2
+        and all(isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 1024 for v in size)
+    ):
+        raise _core.InvalidParameterError(
+            f"invalid render_size = {size!r}: allowed (width, height), each in [16, 1024]"
+        )
+    out["render_size"] = (int(size[0]), int(size[1]))
+    return out, {k: v for k, v in kwargs.items() if k not in RENDER_DEFAULTS}
+
+
+def check_render_view(view: Any) -> None:
+    if view in ("follow", "scenario"):
+        return
+    if isinstance(view, bool) or not isinstance(view, (int, float)) or not 1.0 <= view <= 1000.0:
+        raise _core.InvalidParameterError(
+            f"invalid render_view = {view!r}: allowed 'follow', 'scenario' or a frame height in [1, 1000] m"
+        )
+
+
+def camera_frame(
+    render: Callable[[int, int, float], np.ndarray],
+    body_length: float,
+    view: str | float = "follow",
+    size: tuple[int, int] = (480, 480),
+    course: tuple[Scenario, float, float] | None = None,
+) -> np.ndarray:
+    """An RGB frame (height x width x 3, uint8) of the course from the core's `render(width,
+    height, view)`, which centres its frame on the body's middle (the mean y of the link end
+    points) and draws `view` metres of course vertically at the course line's x = 0.
+
+    - `view="follow"`: the follow camera, FOLLOW_SPAN body lengths high, the tail at the
+      bottom (FOLLOW_BEHIND body lengths behind the middle), the rest ahead;
+    - a number: the same camera, that many metres high (a view under 2 FOLLOW_BEHIND body
+      lengths centres on the body's middle);
+    - `view="scenario"`: a still camera on the whole course, from a body length behind the
+      start to a body length past the last obstacle (or the head, if further); it needs
+      `course` = (the scenario, the y of the body's rearmost point, the head wheel's y), and
+      takes the body's middle to lie halfway between them (a few tenths of a metre off, which
+      the body length of margin at either end absorbs).
+
+    The core's frame is taller by twice the camera's shift (same scale), then cut."""
+    width, height = size
+    if view == "scenario":
+        if course is None:
+            raise ValueError("render_view='scenario' needs the course (scenario, tail y, head y)")
+        scenario, tail_y, head_y = course
+        far = max((o.y + o.half_extents()[1] for o in scenario.obstacles), default=0.0)
+        low, high = -1.1 * body_length, max(far, head_y) + 1.1 * body_length
+        span, shift = high - low, 0.5 * (low + high) - 0.5 * (tail_y + head_y)
+    else:
+        span = FOLLOW_SPAN * body_length if view == "follow" else float(view)
+        shift = max(0.0, 0.5 * span - FOLLOW_BEHIND * body_length)
+    # The frame's centre `shift` metres ahead of the body's middle, to the pixel.
+    offset = round(shift * height / span)
+    tall = height + 2 * abs(offset)
+    frame = render(width, tall, span * tall / height)
+    top = abs(offset) - offset
+    return np.ascontiguousarray(frame[top : top + height])
 
 
 class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -155,7 +240,10 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     `nominal_w` (rad), `nominal_L` (m); action ranges `w_min`, `w_max`, `L_min`, `L_max`; reward
     weights `reward_*_weight`; `terminate_on_contact`; the observation's `obstacle_slots` and
     `look_ahead` (m, or None). Bad values raise `InvalidParameterError` (a `ValueError`) naming
-    the argument and its range.
+    the argument and its range. The frames' `render_view` ("follow": the camera follows the
+    body, tail at the bottom, over a body length of course ahead; "scenario": the whole course;
+    or a frame height in metres) and `render_size` ((width, height) px, default (480, 480));
+    `env.unwrapped.frame(view, size)` draws one in any render mode.
 
     ## Version History
     - v1: six obstacle slots shown from 6 m ahead (71 entries), the dense scenes by default (1-8
@@ -180,6 +268,10 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self.scenario_family = scenario_family
         self.scenario_kwargs = dict(scenario_kwargs or {})
         self.render_mode = render_mode
+        frames, kwargs = render_kwargs(kwargs)
+        #: The camera and the frame's (width, height) of `render` (may be changed between frames).
+        self.render_view: str | float = frames["render_view"]
+        self.render_size: tuple[int, int] = frames["render_size"]
         self._config = core_config(kwargs)
         # The core checks the family and its parameters as it draws.
         first = sample(self.scenario_family, np.random.default_rng(0), self.scenario_kwargs)
@@ -190,6 +282,7 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self.scenario: Scenario = first
         self._actions: list[tuple[float, float, float]] = []
         self._window: Any = None
+        self._clock: Any = None
 
     @property
     def dt(self) -> float:
@@ -238,14 +331,30 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         return obs, float(reward), bool(terminated), False, info
 
     def render(self) -> np.ndarray | None:
+        """The current frame (`camera_frame` with `render_view` and `render_size`): returned in
+        "rgb_array" mode, shown in a window at `metadata["render_fps"]` in "human" mode."""
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'.")
             return None
-        frame = self._core.render()
+        frame = self.frame()
         if self.render_mode == "rgb_array":
             return frame
         self._show(frame)
         return None
+
+    def frame(self, view: str | float | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
+        """The current frame whatever the render mode: the camera `view` (default `render_view`;
+        "follow", "scenario" for the whole course, or a frame height in metres) at `size`
+        (width, height; default `render_size`). See `camera_frame`."""
+        frames, _ = render_kwargs(
+            {"render_view": self.render_view if view is None else view, "render_size": size or self.render_size}
+        )
+        course = None
+        if frames["render_view"] == "scenario":
+            course = (self.scenario, float(self._core.body_points[:, 1].min()), float(self._core.stats()["progress"]))
+        return camera_frame(
+            self._core.render, body_length(self._config), frames["render_view"], frames["render_size"], course
+        )
 
     def _show(self, frame: np.ndarray) -> None:
         try:
@@ -255,10 +364,12 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         if self._window is None:
             pygame.init()
             self._window = pygame.display.set_mode(frame.shape[1::-1])
-            pygame.display.set_caption("SnakeAvoid-v0")
+            pygame.display.set_caption("SnakeAvoid")
+            self._clock = pygame.time.Clock()
         pygame.event.pump()
         self._window.blit(pygame.surfarray.make_surface(frame.swapaxes(0, 1)), (0, 0))
         pygame.display.flip()
+        self._clock.tick(self.metadata["render_fps"])  # frames at the declared rate, not as fast as possible
 
     def close(self) -> None:
         if self._window is not None:

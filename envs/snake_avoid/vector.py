@@ -21,7 +21,16 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from snake_avoid import _core
-from snake_avoid.env import RESET_OPTION_KEYS, action_space, core_config, observation_fields, observation_space
+from snake_avoid.env import (
+    RESET_OPTION_KEYS,
+    action_space,
+    body_length,
+    camera_frame,
+    core_config,
+    observation_fields,
+    observation_space,
+    render_kwargs,
+)
 from snake_avoid.scenarios import Scenario, sample
 
 AUTORESET_MODES = {AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP}
@@ -176,6 +185,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self.scenario_kwargs = dict(scenario_kwargs or {})
         self.scenario_family = scenario_family if isinstance(scenario_family, str) else tuple(families)
         self.max_episode_steps = max_episode_steps
+        frames, kwargs = render_kwargs(kwargs)
+        #: The camera and the frame's (width, height) of `render`, as the single env's.
+        self.render_view: str | float = frames["render_view"]
+        self.render_size: tuple[int, int] = frames["render_size"]
         self._config = core_config(kwargs)
         self.single_observation_space = observation_space(observation_fields(self._config["obstacle_slots"]))
         self.single_action_space = action_space()
@@ -312,6 +325,30 @@ class SnakeAvoidVectorEnv(VectorEnv):
         return dict(self._core.stats(i))
 
     def render(self) -> tuple[np.ndarray, ...] | None:
+        """The sub-envs' frames (a tuple, as Gymnasium's vector envs give them, which its vector
+        `RecordVideo` tiles) in "rgb_array" mode, else None."""
         if self.render_mode != "rgb_array":
             return None
-        return tuple(self._core.render(i) for i in range(self.num_envs))
+        return tuple(self.get_images())
+
+    def get_images(self, indices: Sequence[int] | None = None) -> list[np.ndarray]:
+        """The frames of the sub-envs `indices` (default: all) whatever the render mode, each as
+        the single env's `render` gives it (`render_view`, `render_size`)."""
+        chosen = range(self.num_envs) if indices is None else indices
+        return [self.frame(i) for i in chosen]
+
+    def frame(self, i: int, view: str | float | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
+        """Sub-env i's frame, as `SnakeAvoidEnv.frame` draws it."""
+        if not 0 <= i < self.num_envs:
+            raise _core.InvalidParameterError(f"invalid i = {i}: allowed [0, {self.num_envs})")
+        frames, _ = render_kwargs(
+            {"render_view": self.render_view if view is None else view, "render_size": size or self.render_size}
+        )
+        course = None
+        if frames["render_view"] == "scenario":
+            course = (self.scenarios[i], float(self._core.tail_y()[i]), float(self._core.stats(i)["progress"]))
+
+        def render(width: int, height: int, metres: float) -> np.ndarray:
+            return self._core.render(i, width, height, metres)
+
+        return camera_frame(render, body_length(self._config), frames["render_view"], frames["render_size"], course)
