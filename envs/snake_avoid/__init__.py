@@ -4,6 +4,8 @@
 works without the import. The low-level simulator is :class:`Simulator`.
 """
 
+from importlib import metadata as _metadata
+
 from snake_avoid._core import (
     OBS_DIM,
     InfeasibleSwitchError,
@@ -21,7 +23,10 @@ __all__ = [
     "register_envs",
 ]
 
-__version__ = "0.1.0"
+try:  # the installed package's metadata, whose version is the Cargo workspace's
+    __version__ = _metadata.version("snake_avoid")
+except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree never installed
+    __version__ = "0+unknown"
 
 
 #: The arguments SnakeAvoid-v1 is registered with: six obstacle slots, shown from 6 m ahead of
