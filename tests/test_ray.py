@@ -1,7 +1,9 @@
 """Ray (`pip install ".[ray]"`): the sharded evaluation gives the local run's report.json byte for
 byte, with tasks that die and are retried too; an interrupted run leaves only a partial report;
-bad input and an unreachable cluster end with a message naming them; a 2-trial sweep of a tiny
-training leaves two complete run folders.
+bad input and an unreachable cluster end with a message naming them; the RLlib creator makes the
+env in a worker from Ray's registry; a 2-trial sweep of a tiny training leaves two complete run
+folders, ASHA stops trailing trials, a finished sweep resumes to the same summary, and a bad sweep
+file is named with its key.
 
 The tests share one local Ray cluster of 2 CPUs (a session fixture). Without Ray they fail at the
 import below, never skip: Ray is part of what CI tests."""
@@ -172,6 +174,27 @@ def test_an_unreachable_cluster_is_named_within_30_seconds(tmp_path: Path) -> No
     assert time.perf_counter() - start < 30
     assert result.returncode != 0 and f"Ray cluster at {address} is unreachable" in result.stderr
     assert not (tmp_path / "report.json").exists()
+
+
+def test_the_registered_rllib_creator_makes_the_native_vector_env_in_a_worker(ray_cluster: str) -> None:
+    from snake_avoid.ray import ENV_ID, register_rllib_env
+
+    assert register_rllib_env() == ENV_ID
+
+    @ray.remote
+    def make_and_step() -> tuple[str, str, tuple[int, ...]]:
+        # What RLlib's env runner does: the creator from Ray's registry, called with the env config
+        # (plus num_envs for its vector entry point).
+        import numpy as np
+        from ray.tune.registry import ENV_CREATOR, _global_registry
+
+        creator = _global_registry.get(ENV_CREATOR, ENV_ID)
+        single, vector = creator({"n": 8}), creator({"num_envs": 3, "scenario_family": "slalom"})
+        vector.reset(seed=0)
+        obs = vector.step(np.zeros((3, 3)))[0]
+        return type(single.unwrapped).__name__, type(vector).__name__, obs.shape
+
+    assert ray.get(make_and_step.remote()) == ("SnakeAvoidEnv", "SnakeAvoidVectorEnv", (3, 41))
 
 
 # ------------------------------------------------------------------------------------ sweeps

@@ -59,6 +59,7 @@ from typing import Any
 from unittest import mock
 
 import numpy as np
+import tyro
 import yaml
 
 from train import ppo
@@ -551,18 +552,25 @@ def run_sweep(sweep: Sweep, resume: bool = False, address: str | None = None) ->
     return rows
 
 
-def main(argv: list[str] | None = None) -> None:
-    import argparse
+@dataclass
+class Args:
+    config: Path
+    """The sweep file (YAML, see above)."""
+    resume: bool = False
+    """Continue the interrupted sweep of this file (in <runs_dir>/<name>)."""
+    address: str | None = None
+    """A Ray cluster's address, HOST:PORT (default: a local Ray started for the sweep)."""
 
-    p = argparse.ArgumentParser(
-        prog="python -m train.sweep", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    p.add_argument("--config", type=Path, required=True, help="the sweep file (YAML)")
-    p.add_argument("--resume", action="store_true", help="continue the interrupted sweep of this file")
-    p.add_argument("--address", default=None, help="a Ray cluster's address (default: a local Ray for the sweep)")
-    args = p.parse_args(argv)
+
+def parse_args(argv: list[str] | None = None) -> Args:
+    """The Args of a command line (default: sys.argv[1:])."""
+    return tyro.cli(Args, args=argv, prog="python -m train.sweep", description=__doc__)
+
+
+def main(argv: list[str] | None = None) -> None:
     from snake_avoid.distributed import DistributedError
 
+    args = parse_args(argv)
     try:
         run_sweep(load_sweep(args.config), resume=args.resume, address=args.address)
     except (SweepError, DistributedError) as e:

@@ -299,8 +299,10 @@ def _get(ray: Any, ref: Any, spec: str, block: range) -> list[Any]:
         episodes: list[Any] = ray.get(ref)
     except exceptions.RayTaskError as e:
         cause = getattr(e, "cause", None)
-        what = str(cause) if isinstance(cause, ScenarioError) else f"policy {spec}: {type(cause).__name__}: {cause}"
-        raise DistributedError(f"a Ray task failed ({_span(block)}): {what}") from None
+        if isinstance(cause, ScenarioError):  # names the policy and the scenario
+            raise DistributedError(f"a Ray task failed: {cause}") from None
+        what = f"{type(cause).__name__}: {cause}"
+        raise DistributedError(f"a Ray task failed (policy {spec}, {_span(block)}): {what}") from None
     except (exceptions.WorkerCrashedError, exceptions.TaskCancelledError, exceptions.RayError) as e:
         raise DistributedError(
             f"policy {spec}, {_span(block)}: the task was lost after its retries: "
