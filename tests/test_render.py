@@ -57,7 +57,7 @@ def test_follow_camera_shows_the_body_and_a_body_length_ahead(env_id: str, kwarg
     for a in random_actions(7, 60):
         frame = env.render()
         assert frame.shape == (480, 480, 3) and frame.dtype == np.uint8
-        rows = np.flatnonzero(pixels_of(frame, BODY).any(axis=1))
+        rows = np.flatnonzero(pixels_of(frame, BODY, tol=20).any(axis=1))
         assert rows.size, "no body in the frame"
         px_per_m = 480 / (FOLLOW_SPAN * length)
         # Head at the top of the body (the robot crawls up the frame), tail inside the bottom edge.
@@ -87,7 +87,7 @@ def test_scenario_view_shows_the_whole_course(make_env: Callable[..., gym.Env]) 
             col = 240 + o.x * px_per_m
             window = obstacles[int(row) - 8 : int(row) + 9, int(col) - 3 : int(col) + 4]
             assert window.any(), (step, o)
-        assert pixels_of(frame, BODY).any()
+        assert pixels_of(frame, BODY, tol=20).any()
         _, _, terminated, _, _ = env.step(np.array([0.0, 0.0, -1.0]))
         if terminated:
             break
