@@ -118,9 +118,8 @@ def test_the_single_env_pickles_and_steps_on() -> None:
     assert np.array_equal(roll(copy, None), expected)
 
 
-# The native vector env and the SB3 adapter hold the core's BatchEnv, which has no pickle support
-# yet: they travel as a creator plus config (above), and these two tests fail until they pickle
-# (snake_avoid/vector.py, snake_avoid/sb3.py).
+# The native vector env and the SB3 adapter pickle as their arguments (a creator plus config):
+# the copy is a new env made with them, which steps as the original does after a reset.
 
 
 def test_the_native_vector_env_pickles_and_steps_on() -> None:

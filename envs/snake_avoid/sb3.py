@@ -114,6 +114,8 @@ class NativeVecEnv(VecEnv):
     arguments, ...)."""
 
     def __init__(self, num_envs: int, seed: int = 0, max_episode_steps: int = 200, **env_kwargs: Any) -> None:
+        #: The arguments it was made with: what it pickles (see `__getstate__`).
+        self._arguments = {"num_envs": num_envs, "seed": seed, "max_episode_steps": max_episode_steps, **env_kwargs}
         self.venv = SnakeAvoidVectorEnv(
             num_envs=num_envs, max_episode_steps=max_episode_steps, autoreset_mode=AutoresetMode.SAME_STEP, **env_kwargs
         )
@@ -124,6 +126,14 @@ class NativeVecEnv(VecEnv):
         self.metadata = {**self.metadata, "render_fps": self.venv.metadata["render_fps"]}
         self._seed = seed
         self._actions = np.zeros((num_envs, 3))
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickles as its arguments (a creator plus config), for worker processes: the copy is a
+        new adapter made with them, which SB3 resets before use (episodes are not carried)."""
+        return dict(self._arguments)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)  # type: ignore[misc]
 
     def reset(self) -> np.ndarray:
         obs, _ = self.venv.reset(seed=self._seed)

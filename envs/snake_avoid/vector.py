@@ -157,6 +157,17 @@ class SnakeAvoidVectorEnv(VectorEnv):
         scenario_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
+        #: The arguments it was made with: what it pickles (see `__getstate__`).
+        self._arguments: dict[str, Any] = {
+            "num_envs": num_envs,
+            "scenario_family": scenario_family,
+            "render_mode": render_mode,
+            "num_threads": num_threads,
+            "max_episode_steps": max_episode_steps,
+            "autoreset_mode": autoreset_mode,
+            "scenario_kwargs": scenario_kwargs,
+            **kwargs,
+        }
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= 100_000:
             raise _core.InvalidParameterError(f"invalid num_envs = {num_envs!r}: allowed [1, 100000]")
         threads = num_threads if num_threads is not None else min(os.cpu_count() or 1, num_envs)
@@ -204,6 +215,15 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self._autoreset = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
         #: How the core's info columns become a vector info (made at the first step).
         self._layout: InfoLayout | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A vector env pickles as its arguments (a creator plus config), so it travels to worker
+        processes; the copy is a new env made with them, to be reset (its episodes, generators
+        and pinned scenarios are not carried)."""
+        return dict(self._arguments)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)  # type: ignore[misc]
 
     @property
     def dt(self) -> float:
