@@ -181,3 +181,11 @@ def test_the_planner_cache_returns_the_planners_episodes(tmp_path: Path, monkeyp
     cached.write_text(json.dumps(records))
     assert evaluate(["planner"], scenarios, None, verbose=False)["episodes"]["planner"][0]["steps"] == 12345
     assert np.isfinite(first["policies"]["planner"]["summary"]["success_rate"])
+
+
+def test_the_shipped_v1_policy_acts_in_v1() -> None:
+    policy = make_policy("ppo_v1")
+    assert (policy.card.env_id, policy.card.obs_dim) == ("SnakeAvoid-v1", 71)
+    report = evaluate(["ppo_v1"], draw_set("dense", 2, 8), None, verbose=False)
+    assert report["policies"]["ppo_v1"]["env_id"] == "SnakeAvoid-v1"
+    assert all(e["steps"] > 5 for e in report["episodes"]["ppo_v1"])

@@ -42,8 +42,9 @@ POLICY_FORMAT = 1
 CARD_FILE, WEIGHTS_FILE, NORMALIZATION_FILE = "policy.json", "weights.pt", "normalization.npz"
 #: The activations a policy card may name (torch.nn classes).
 ACTIVATIONS = ("Tanh", "ReLU")
-#: Policies shipped inside the package, by the name the evaluation knows them by.
-SHIPPED = {"ppo": "ppo_v0"}
+#: Policies shipped inside the package, by the name the evaluation knows them by: `ppo`, trained
+#: in SnakeAvoid-v0, and `ppo_v1`, trained in SnakeAvoid-v1 (one seed; docs/results.md).
+SHIPPED = {"ppo": "ppo_v0", "ppo_v1": "ppo_v1"}
 
 
 class PolicyFolderError(InvalidParameterError):
