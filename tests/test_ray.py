@@ -168,12 +168,24 @@ def test_the_cli_joins_a_cluster_by_address_and_writes_the_local_report(
 
 
 def test_an_unreachable_cluster_is_named_within_30_seconds(tmp_path: Path) -> None:
-    address = f"127.0.0.1:{free_port()}"
+    address = f"127.0.0.1:{free_port()}"  # nothing listens there
     start = time.perf_counter()
     result = cli("--policies", "no_switch", "--episodes", "2", "--out", str(tmp_path), "--ray", address)
     assert time.perf_counter() - start < 30
     assert result.returncode != 0 and f"Ray cluster at {address} is unreachable" in result.stderr
     assert not (tmp_path / "report.json").exists()
+
+
+def test_a_port_that_is_not_a_ray_cluster_is_named_within_30_seconds(tmp_path: Path) -> None:
+    # A listener on the loopback that accepts and says nothing (ray.init alone would wait minutes).
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(8)
+        address = f"127.0.0.1:{server.getsockname()[1]}"
+        start = time.perf_counter()
+        result = cli("--policies", "no_switch", "--episodes", "2", "--out", str(tmp_path), "--ray", address)
+        assert time.perf_counter() - start < 30
+    assert result.returncode != 0 and f"Ray cluster at {address} did not answer as a Ray cluster" in result.stderr
 
 
 def test_the_registered_rllib_creator_makes_the_native_vector_env_in_a_worker(ray_cluster: str) -> None:

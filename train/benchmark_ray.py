@@ -8,17 +8,20 @@ On one machine it runs the same evaluation (`evaluate`, no files) without Ray an
 Ray of each `--workers` count (one task per CPU at a time), checks that every report equals the
 plain run's, and prints per configuration: wall seconds, episodes (policy x scenario) per second,
 the speed-up, the Ray start-up (once per run), and the overhead per episode, the worker-seconds
-spent beyond the plain run's: (workers x wall - plain wall) / episodes, measured with warm workers
-(a cold run, which also starts the workers and imports torch in them, is reported apart). From
-the plain run's cost per episode `c`, the overhead `o` and the driver's CPU per episode `d` it
-estimates (labelled as an estimate) the throughput of larger clusters:
-min(CPUs / (c + o), 1 / d). Writes everything to `--out` (JSON).
+spent beyond the plain run's: (workers x wall - plain wall) / episodes, and the same in CPU time
+(the local cluster's processes and the driver, beside the plain run's CPU time: hardly moved by
+other jobs on the machine, unlike wall time), measured with warm workers (a cold run, which also
+starts the workers and imports torch in them, is reported apart). From the plain run's CPU per
+episode `c`, the CPU overhead `o` and the driver's CPU per episode `d` it estimates (labelled as
+an estimate) the throughput of larger clusters: min(CPUs / (c + o), 1 / d). Writes everything to
+`--out` (JSON).
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
 import os
 import statistics
 import time
@@ -69,17 +72,35 @@ def canonical(report: dict[str, Any]) -> str:
     return json.dumps(report, indent=1, sort_keys=True)
 
 
-def timed_sharded(args: Args, scenarios: list[Any], expected: str) -> tuple[float, float]:
-    """(wall seconds, driver CPU seconds) of one sharded evaluation; its report checked."""
+def cluster_cpu() -> float:
+    """CPU seconds used so far by this process's descendants: a local Ray's workers, raylet and
+    GCS (NaN without psutil). Unlike wall time, hardly moved by other jobs on the machine."""
+    try:
+        import psutil
+    except ImportError:
+        return math.nan
+    total = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            times = child.cpu_times()
+        except psutil.Error:
+            continue
+        total += times.user + times.system
+    return total
+
+
+def timed_sharded(args: Args, scenarios: list[Any], expected: str) -> tuple[float, float, float]:
+    """(wall seconds, driver CPU seconds, the local cluster's CPU seconds) of one sharded
+    evaluation; its report checked."""
     import functools
 
     runner = functools.partial(distributed.run_sharded, chunk_size=args.chunk_size, use_cache=False)
-    wall, cpu = time.perf_counter(), time.process_time()
+    wall, cpu, cluster = time.perf_counter(), time.process_time(), cluster_cpu()
     report = evaluate(args.policies, scenarios, None, verbose=False, use_cache=False, runner=runner)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    wall, cpu, cluster = time.perf_counter() - wall, time.process_time() - cpu, cluster_cpu() - cluster
     if canonical(report) != expected:
         raise SystemExit("benchmark_ray: the sharded report differs from the plain run's")
-    return wall, cpu
+    return wall, cpu, cluster
 
 
 def measure_cluster(args: Args, scenarios: list[Any], expected: str, label: str, cpus: int | None) -> dict[str, Any]:
@@ -94,19 +115,20 @@ def measure_cluster(args: Args, scenarios: list[Any], expected: str, label: str,
     startup = time.perf_counter() - start
     try:
         workers = int(ray.cluster_resources().get("CPU", 0))
-        cold, _ = timed_sharded(args, scenarios, expected)
+        cold = timed_sharded(args, scenarios, expected)[0]
         warm = [timed_sharded(args, scenarios, expected) for _ in range(args.repeats)]
     finally:
         ray.shutdown()
-    wall = statistics.median(w for w, _ in warm)
     return {
         "config": label,
         "workers": workers,
         "startup_seconds": startup,
         "cold_seconds": cold,
-        "seconds": wall,
-        "runs_seconds": [w for w, _ in warm],
-        "driver_cpu_seconds": statistics.median(c for _, c in warm),
+        "seconds": statistics.median(w for w, _, _ in warm),
+        "runs_seconds": [w for w, _, _ in warm],
+        "driver_cpu_seconds": statistics.median(c for _, c, _ in warm),
+        # (NaN on an existing cluster: its processes are not this one's children.)
+        "cluster_cpu_seconds": statistics.median(c for _, _, c in warm) if args.address is None else math.nan,
     }
 
 
@@ -139,22 +161,31 @@ def main(argv: list[str] | None = None) -> None:
     else:
         for n in args.workers:
             rows.append(measure_cluster(args, scenarios, expected, f"Ray, {n} worker{'s' * (n > 1)}", n))
-    cost = plain / episodes
+    cost, cpu_cost = plain / episodes, rows[0]["cpu_seconds"] / episodes
     for row in rows:
         row["episodes_per_second"] = episodes / row["seconds"]
         row["speedup"] = plain / row["seconds"]
         if "startup_seconds" in row:
             row["overhead_per_episode_seconds"] = (row["workers"] * row["seconds"] - plain) / episodes
             row["driver_cpu_per_episode_seconds"] = row["driver_cpu_seconds"] / episodes
+            # CPU of the workers, raylet, GCS and driver per episode beyond the plain run's.
+            cpu = row["cluster_cpu_seconds"] + row["driver_cpu_seconds"]
+            row["cluster_cpu_overhead_per_episode_seconds"] = cpu / episodes - cpu_cost
     ray_rows = [r for r in rows if "startup_seconds" in r]
-    overhead = max(0.0, min(r["overhead_per_episode_seconds"] for r in ray_rows)) if ray_rows else 0.0
     driver = max(r["driver_cpu_per_episode_seconds"] for r in ray_rows) if ray_rows else 0.0
+    # The estimate from CPU time where it was measured (a node's CPUs its own), else from wall time.
+    cpu_overheads = [r["cluster_cpu_overhead_per_episode_seconds"] for r in ray_rows]
+    if ray_rows and not any(math.isnan(o) for o in cpu_overheads):
+        basis, per_episode = "CPU time", cpu_cost + max(0.0, statistics.median(cpu_overheads))
+    else:
+        overheads = [r["overhead_per_episode_seconds"] for r in ray_rows] or [0.0]
+        basis, per_episode = "wall time", cost + max(0.0, min(overheads))
     estimate = [
         {
             "nodes": n,
             "cpus": n * args.cpus_per_node,
-            "episodes_per_second": min(n * args.cpus_per_node / (cost + overhead), 1 / driver if driver else 1e18),
-            "driver_bound": bool(driver) and 1 / driver < n * args.cpus_per_node / (cost + overhead),
+            "episodes_per_second": min(n * args.cpus_per_node / per_episode, 1 / driver if driver else math.inf),
+            "driver_bound": bool(driver) and 1 / driver < n * args.cpus_per_node / per_episode,
         }
         for n in args.nodes
     ]
@@ -165,8 +196,10 @@ def main(argv: list[str] | None = None) -> None:
         "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()},
         "episodes": episodes,
         "plain_seconds_per_episode": cost,
-        "overhead_per_episode_seconds": overhead,
+        "plain_cpu_seconds_per_episode": cpu_cost,
         "driver_cpu_per_episode_seconds": driver,
+        "estimate_basis": basis,
+        "estimate_seconds_per_episode_per_cpu": per_episode,
         "rows": rows,
         "estimate": estimate,
     }
@@ -176,20 +209,21 @@ def main(argv: list[str] | None = None) -> None:
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
     what = f"{len(args.policies)} policies x {len(scenarios)} {args.family} scenarios"
     print(f"{episodes} episodes ({what}); load average {load}")
-    print(f"{'config':<18} {'wall s':>8} {'ep/s':>8} {'speedup':>8} {'start s':>8} {'cold s':>8} {'ovh ms/ep':>10}")
+    head = f"{'config':<18} {'wall s':>8} {'ep/s':>8} {'speedup':>8} {'start s':>8} {'cold s':>8}"
+    print(f"{head} {'ovh ms/ep':>10} {'cpu ovh ms/ep':>14}")
     for r in rows:
         extra = (
-            f"{r['startup_seconds']:>8.2f} {r['cold_seconds']:>8.2f} {1e3 * r['overhead_per_episode_seconds']:>10.2f}"
+            f"{r['startup_seconds']:>8.2f} {r['cold_seconds']:>8.2f} {1e3 * r['overhead_per_episode_seconds']:>10.2f} "
+            f"{1e3 * r['cluster_cpu_overhead_per_episode_seconds']:>14.2f}"
             if "startup_seconds" in r
             else ""
         )
         print(f"{r['config']:<18} {r['seconds']:>8.2f} {r['episodes_per_second']:>8.1f} {r['speedup']:>7.2f}x {extra}")
-    cpu_cost = rows[0]["cpu_seconds"] / episodes
     print(
-        f"\nplain cost {1e3 * cost:.2f} ms/episode ({1e3 * cpu_cost:.2f} CPU-ms), "
-        f"Ray overhead {1e3 * overhead:.2f} worker-ms/episode, driver {1e3 * driver:.3f} CPU-ms/episode"
+        f"\nplain cost {1e3 * cost:.2f} ms/episode ({1e3 * cpu_cost:.2f} CPU-ms), driver {1e3 * driver:.3f} "
+        f"CPU-ms/episode; per CPU of a cluster ({basis}): {1e3 * per_episode:.2f} ms/episode"
     )
-    print("ESTIMATE (not measured) for clusters of nodes like this one:")
+    print(f"ESTIMATE (not measured; from {basis}) for clusters of nodes like this one:")
     for e in estimate:
         bound = " (driver-bound)" if e["driver_bound"] else ""
         rate = e["episodes_per_second"]

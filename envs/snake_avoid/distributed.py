@@ -37,6 +37,7 @@ import logging
 import math
 import os
 import socket
+import subprocess
 import sys
 import time
 from collections.abc import Iterator, Sequence
@@ -50,8 +51,9 @@ __all__ = ["DistributedError", "FAULT_ENV", "connect", "chunks", "run_sharded"]
 
 #: Fault injection: a folder; every task exits (os._exit) on its first attempt, leaving a marker.
 FAULT_ENV = "SNAKE_AVOID_RAY_FAULT_DIR"
-#: Seconds to wait for a cluster's address to answer.
-CONNECT_TIMEOUT = 10.0
+#: Seconds to wait for a cluster's address to answer (TCP), then for Ray to join it there.
+CONNECT_TIMEOUT = 5.0
+JOIN_TIMEOUT = 20.0
 #: Default retries of a task whose worker died.
 MAX_RETRIES = 3
 
@@ -87,8 +89,9 @@ def connect(address: str | None, num_cpus: int | None = None) -> bool:
     """Make this process a Ray driver: `address` None starts a local Ray for the run (`num_cpus`
     CPUs, default all), else joins the cluster at `address`. Does nothing if Ray is already
     initialised (then the caller's cluster is used). True if it initialised Ray (and so should
-    shut it down). An address that does not answer within CONNECT_TIMEOUT seconds raises
-    DistributedError naming it."""
+    shut it down). An address that does not answer within CONNECT_TIMEOUT seconds, or where Ray
+    cannot join a cluster within JOIN_TIMEOUT more (ray.init itself would wait for minutes),
+    raises DistributedError naming it."""
     ray = _ray()
     if ray.is_initialized():
         return False
@@ -102,6 +105,7 @@ def connect(address: str | None, num_cpus: int | None = None) -> bool:
                     f"Ray cluster at {address} is unreachable ({type(e).__name__}: {e}): start it with "
                     f"`ray start --head` on that machine and pass the address it prints"
                 ) from None
+        _probe(address)
     try:
         ray.init(
             address=address,
@@ -113,6 +117,24 @@ def connect(address: str | None, num_cpus: int | None = None) -> bool:
         where = "a local Ray" if address is None else f"the Ray cluster at {address}"
         raise DistributedError(f"could not start or join {where}: {type(e).__name__}: {e}") from None
     return True
+
+
+def _probe(address: str) -> None:
+    """Join the cluster at `address` from a child process, which is ended after JOIN_TIMEOUT
+    seconds: ray.init in this process could not be interrupted."""
+    code = "import sys, ray; ray.init(address=sys.argv[1], include_dashboard=False, logging_level='ERROR')"
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", code, address], capture_output=True, text=True, timeout=JOIN_TIMEOUT
+        )
+    except subprocess.TimeoutExpired:
+        raise DistributedError(
+            f"Ray cluster at {address} did not answer as a Ray cluster within {JOIN_TIMEOUT:.0f} s "
+            f"(the port is open: is it the address `ray start --head` printed?)"
+        ) from None
+    if probe.returncode != 0:
+        lines = [line for line in probe.stderr.splitlines() if line.strip()]
+        raise DistributedError(f"could not join the Ray cluster at {address}: {lines[-1] if lines else 'no message'}")
 
 
 def chunks(count: int, size: int) -> list[range]:
