@@ -842,7 +842,7 @@ def test_obstacle_helpers() -> None:
     assert circle.to_dict() == {"shape": "circle", "x": 1.0, "y": 2.0, "radius": 0.4}
     assert circle.core() == ("circle", 1.0, 2.0, 0.4, 0.0)
     s = Scenario.from_dict({"obstacles": [RECT, circle.to_dict()]})
-    assert s.finish_line(0.1) == pytest.approx(7.3 + 0.1)
+    assert Scenario.from_dict(s.to_dict()) == s and s.obstacles[1] == circle
 
 
 def docstring_table(doc: str, header: str) -> list[list[str]]:
