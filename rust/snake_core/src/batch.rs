@@ -1,6 +1,5 @@
-//! Many environments stepped together, in parallel on worker threads ([`crate::workers`]). Each
-//! environment runs the same code as a single one, so a batch reproduces single environments bit
-//! for bit.
+//! Many environments stepped together, in parallel on a rayon pool. Each environment runs the
+//! same code as a single one, so a batch reproduces single environments bit for bit.
 //!
 //! Two ways to step: [`BatchEnv::step`] runs one explicit [`Command`] per environment, and
 //! [`BatchEnv::step_autoreset`] steps every environment and restarts those whose episode ended,
@@ -12,9 +11,9 @@ use crate::env::{Env, EpisodeTotals, StepInfo};
 use crate::error::{SimError, SimResult};
 use crate::geometry::Scenario;
 use crate::scenarios::{sample_into, DrawnScenario, Family, Pcg64};
-use crate::workers::{OwnLine, Workers};
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 /// What to do with one environment in a batch step.
 #[derive(Debug, Clone)]
@@ -91,15 +90,24 @@ pub struct Outcome {
     pub totals: EpisodeTotals,
 }
 
-/// A batch of environments and the threads that step them.
+/// A batch of environments and the pool that steps them.
 pub struct BatchEnv {
     envs: Vec<Env>,
     /// The threads beside the caller's (None: one thread in all).
-    workers: Option<Workers>,
+    pool: Option<rayon::ThreadPool>,
+    /// Steps begun: tells the pool's threads waiting awake that the next one has (see
+    /// `for_each_parallel`).
+    step: Arc<AtomicU64>,
     episodes: Vec<Episodes>,
     /// Entries of every env's observation (they all have the same).
     obs_dim: usize,
 }
+
+/// How long the pool's threads stay awake after a step, waiting for the next one: a sleeping
+/// thread takes ~100 us to wake on a small VM, which at N = 16 was a quarter of a step, and SB3's
+/// PPO leaves ~1 ms between steps (inference and bookkeeping). Awake threads yield their core to
+/// any other runnable thread, so the wait takes CPU time only from an idle core.
+const STAY_AWAKE: Duration = Duration::from_micros(2000);
 
 impl BatchEnv {
     /// `threads` = 1 steps sequentially on the caller's thread.
@@ -112,8 +120,10 @@ impl BatchEnv {
             });
         }
         // The calling thread is one of the `threads`.
-        let workers =
-            (threads > 1).then(|| Workers::new(threads - 1)).transpose().map_err(|_| SimError::InvalidParam {
+        let pool = (threads > 1)
+            .then(|| rayon::ThreadPoolBuilder::new().num_threads(threads - 1).build())
+            .transpose()
+            .map_err(|_| SimError::InvalidParam {
                 name: "num_threads",
                 value: threads.to_string(),
                 allowed: "a number of threads the OS can start".into(),
@@ -127,7 +137,7 @@ impl BatchEnv {
             });
         }
         let n = envs.len();
-        Ok(Self { envs, workers, episodes: vec![Episodes::default(); n], obs_dim })
+        Ok(Self { envs, pool, step: Arc::new(AtomicU64::new(0)), episodes: vec![Episodes::default(); n], obs_dim })
     }
 
     /// Entries of each env's observation (a row of the batch's observations).
@@ -232,7 +242,7 @@ impl BatchEnv {
             result
         };
         let jobs = self.envs.iter_mut().zip(self.episodes.iter_mut()).zip(commands).zip(obs).zip(infos.iter_mut());
-        for_each_parallel(self.workers.as_mut(), jobs, work)
+        for_each_parallel(self.pool.as_ref(), &self.step, jobs, work)
     }
 
     /// Step every env with its action (N x 3); an env whose episode ends is restarted, in a
@@ -293,7 +303,7 @@ impl BatchEnv {
             .zip(obs.chunks_mut(dim))
             .zip(final_obs.chunks_mut(dim))
             .zip(outcomes.iter_mut());
-        for_each_parallel(self.workers.as_mut(), jobs, work)
+        for_each_parallel(self.pool.as_ref(), &self.step, jobs, work)
     }
 }
 
@@ -312,29 +322,34 @@ fn check_action(a: &[f64; 3]) -> SimResult<()> {
     })
 }
 
-/// Run `work` on every job, on the calling thread and the workers (if any), and return the first
+/// Run `work` on every job, on the calling thread and the pool's (if any), and return the first
 /// error.
 ///
 /// Each thread owns a block of consecutive jobs, the same every step for the calling thread and
-/// each worker, so an environment stays on one core and its state in that core's cache (taking
-/// the next job from one shared counter moved half the environments between cores every step:
-/// 1.5x instead of 1.8x on 2 threads at N = 16, in Rust alone). A thread done with its block
-/// takes the last jobs of the others, from their back ends, so a worker that starts late (or
-/// not at all: see [`Workers::run`]) leaves no job undone. A single job runs on the calling
-/// thread.
+/// (with one pool thread, as on 2 cores) for the pool's, so an environment stays on one core and
+/// its state in that core's cache (taking the next job from one shared counter moved
+/// half the environments between cores every step: 1.5x instead of 1.8x on 2 threads at N = 16,
+/// in Rust alone). A thread done with its block takes the last jobs of the others, from their
+/// back ends. A single job runs on the calling thread.
+///
+/// Between steps the pool's threads wait awake (see `STAY_AWAKE`) for the next one: `step` counts
+/// the steps begun, and a waiting thread stops when it changes.
 fn for_each_parallel<J: Send>(
-    workers: Option<&mut Workers>,
+    pool: Option<&rayon::ThreadPool>,
+    step: &Arc<AtomicU64>,
     jobs: impl ExactSizeIterator<Item = J>,
     work: impl Fn(J) -> SimResult<()> + Sync,
 ) -> SimResult<()> {
     let mut jobs = jobs;
-    let Some(workers) = workers.filter(|_| jobs.len() > 1) else {
+    let Some(pool) = pool.filter(|_| jobs.len() > 1) else {
         return jobs.try_for_each(work);
     };
     let jobs: Vec<_> = jobs.map(|job| Mutex::new(Some(job))).collect();
     let results: Vec<Mutex<SimResult<()>>> = jobs.iter().map(|_| Mutex::new(Ok(()))).collect();
-    let threads = workers.threads();
+    let threads = pool.current_num_threads() + 1;
     let blocks = Blocks::new(jobs.len(), threads);
+    // Pool threads done with this step (their last act in it).
+    let done = AtomicUsize::new(0);
     let run_thread = |home: usize| {
         let run = |i: usize| {
             let job = jobs[i].lock().expect("job slot").take().expect("each job is taken once");
@@ -349,7 +364,37 @@ fn for_each_parallel<J: Send>(
             }
         }
     };
-    workers.run(&run_thread);
+    let this_step = step.load(Ordering::Acquire) + 1;
+    pool.in_place_scope(|scope| {
+        for home in 1..threads {
+            let (run_thread, done) = (&run_thread, &done);
+            scope.spawn(move |_| {
+                run_thread(home);
+                // Wait awake for the next step once this one is over: queued on this thread's own
+                // deque (the caller makes no call to wake it), it runs as soon as the scope's job
+                // returns. The deadline counts from here, so that waits queued by one thread in
+                // one step (with more pool threads, it may run two scope jobs) end together.
+                let step = Arc::clone(step);
+                let start = Instant::now();
+                rayon::spawn(move || {
+                    while step.load(Ordering::Acquire) == this_step && start.elapsed() < STAY_AWAKE {
+                        std::thread::yield_now();
+                    }
+                });
+                done.fetch_add(1, Ordering::Release);
+            });
+        }
+        // Only now, with the jobs queued: a pool thread that stops waiting finds them at once
+        // (told before the spawns, it went to sleep for ~25 us a step).
+        step.store(this_step, Ordering::Release);
+        run_thread(0);
+        // Wait for the pool threads awake, for at most STAY_AWAKE (the scope's own wait sleeps,
+        // and waking takes as long as a job).
+        let start = Instant::now();
+        while done.load(Ordering::Acquire) < threads - 1 && start.elapsed() < STAY_AWAKE {
+            std::thread::yield_now();
+        }
+    });
     results.into_iter().try_for_each(|r| r.into_inner().expect("result slot"))
 }
 
@@ -362,7 +407,12 @@ enum End {
 
 /// The jobs 0..len split into one block of consecutive jobs per thread, each the range of its
 /// jobs not yet taken, packed as (front << 32) | back so one atomic update takes a job.
-struct Blocks(Vec<OwnLine<AtomicU64>>);
+struct Blocks(Vec<OwnLine>);
+
+/// An atomic on a cache line (128 bytes: a pair, for the adjacent-line prefetcher) of its own, so
+/// that one thread's updates do not evict another's.
+#[repr(align(128))]
+struct OwnLine(AtomicU64);
 
 impl Blocks {
     fn new(len: usize, threads: usize) -> Self {

@@ -11,8 +11,7 @@
 //! - [`trace`]: the serpenoid trace and its switches (paper eqs. 3, 4, 12).
 //! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics.
 //! - [`geometry`]: capsules, obstacles, walls, clearance.
-//! - [`env`], [`batch`], [`workers`]: the environment step, its parallel batch and the batch's
-//!   worker threads.
+//! - [`env`], [`batch`]: the environment step and its rayon-parallel batch.
 //! - [`args`]: the arguments of SnakeAvoid-v0, the public name of every environment setting.
 //! - [`scenarios`]: the scenario families and their draws (bit for bit numpy's).
 //! - [`render`]: frames drawn with tiny-skia.
@@ -32,7 +31,6 @@ pub mod scenarios;
 pub mod sim;
 pub mod steady;
 pub mod trace;
-pub mod workers;
 
 pub use error::{SimError, SimResult};
 pub use params::{ControllerParams, Gait, IntegrationParams, RobotParams};
