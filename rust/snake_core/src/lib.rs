@@ -12,8 +12,7 @@
 //! - [`sim`]: state, RK4 with switch events, initial condition, diagnostics; the RK4 step itself,
 //!   its dense output and its buffers are in `integrator`.
 //! - [`geometry`]: capsules, obstacles, walls, clearance.
-//! - [`env`], [`batch`], [`workers`]: the environment step, its parallel batch and the batch's
-//!   worker threads.
+//! - [`env`], [`batch`]: the environment step and its rayon-parallel batch.
 //! - [`args`]: the arguments of SnakeAvoid-v0, the public name of every environment setting.
 //! - [`scenarios`]: the scenario families and their draws (bit for bit numpy's).
 //! - [`render`]: frames drawn with tiny-skia.
@@ -34,7 +33,6 @@ pub mod scenarios;
 pub mod sim;
 pub mod steady;
 pub mod trace;
-pub mod workers;
 
 pub use error::{SimError, SimResult};
 pub use params::{ControllerParams, Gait, IntegrationParams, RobotParams};
