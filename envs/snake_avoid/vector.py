@@ -24,12 +24,15 @@ from snake_avoid import _core
 from snake_avoid.env import (
     RESET_OPTION_KEYS,
     action_space,
+    body_length,
+    camera_frame,
     check_actions,
     check_options,
     check_seed,
     core_config,
     observation_fields,
     observation_space,
+    render_kwargs,
 )
 from snake_avoid.scenarios import Scenario, sample
 
@@ -157,6 +160,17 @@ class SnakeAvoidVectorEnv(VectorEnv):
         scenario_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ) -> None:
+        #: The arguments it was made with: what it pickles (see `__getstate__`).
+        self._arguments: dict[str, Any] = {
+            "num_envs": num_envs,
+            "scenario_family": scenario_family,
+            "render_mode": render_mode,
+            "num_threads": num_threads,
+            "max_episode_steps": max_episode_steps,
+            "autoreset_mode": autoreset_mode,
+            "scenario_kwargs": scenario_kwargs,
+            **kwargs,
+        }
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= 100_000:
             raise _core.InvalidParameterError(f"invalid num_envs = {num_envs!r}: allowed [1, 100000]")
         threads = num_threads if num_threads is not None else min(os.cpu_count() or 1, num_envs)
@@ -187,6 +201,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self.scenario_kwargs = dict(scenario_kwargs or {})
         self.scenario_family = scenario_family if isinstance(scenario_family, str) else tuple(families)
         self.max_episode_steps = max_episode_steps
+        frames, kwargs = render_kwargs(kwargs)
+        #: The camera and the frame's (width, height) of `render`, as the single env's.
+        self.render_view: str | float = frames["render_view"]
+        self.render_size: tuple[int, int] = frames["render_size"]
         self._config = core_config(kwargs)
         self.single_observation_space = observation_space(observation_fields(self._config["obstacle_slots"]))
         self.single_action_space = action_space()
@@ -202,6 +220,15 @@ class SnakeAvoidVectorEnv(VectorEnv):
         self._autoreset = "same_step" if mode == AutoresetMode.SAME_STEP else "next_step"
         #: How the core's info columns become a vector info (made at the first step).
         self._layout: InfoLayout | None = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        """A vector env pickles as its arguments (a creator plus config), so it travels to worker
+        processes; the copy is a new env made with them, to be reset (its episodes, generators
+        and pinned scenarios are not carried)."""
+        return dict(self._arguments)
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__init__(**state)  # type: ignore[misc]
 
     @property
     def dt(self) -> float:
@@ -321,6 +348,30 @@ class SnakeAvoidVectorEnv(VectorEnv):
         return dict(self._core.stats(i))
 
     def render(self) -> tuple[np.ndarray, ...] | None:
+        """The sub-envs' frames (a tuple, as Gymnasium's vector envs give them, which its vector
+        `RecordVideo` tiles) in "rgb_array" mode, else None."""
         if self.render_mode != "rgb_array":
             return None
-        return tuple(self._core.render(i) for i in range(self.num_envs))
+        return tuple(self.get_images())
+
+    def get_images(self, indices: Sequence[int] | None = None) -> list[np.ndarray]:
+        """The frames of the sub-envs `indices` (default: all) whatever the render mode, each as
+        the single env's `render` gives it (`render_view`, `render_size`)."""
+        chosen = range(self.num_envs) if indices is None else indices
+        return [self.frame(i) for i in chosen]
+
+    def frame(self, i: int, view: str | float | None = None, size: tuple[int, int] | None = None) -> np.ndarray:
+        """Sub-env i's frame, as `SnakeAvoidEnv.frame` draws it."""
+        if not 0 <= i < self.num_envs:
+            raise _core.InvalidParameterError(f"invalid i = {i}: allowed [0, {self.num_envs})")
+        frames, _ = render_kwargs(
+            {"render_view": self.render_view if view is None else view, "render_size": size or self.render_size}
+        )
+        course = None
+        if frames["render_view"] == "scenario":
+            course = (self.scenarios[i], float(self._core.tail_y()[i]), float(self._core.stats(i)["progress"]))
+
+        def render(width: int, height: int, metres: float) -> np.ndarray:
+            return self._core.render(i, width, height, metres)
+
+        return camera_frame(render, body_length(self._config), frames["render_view"], frames["render_size"], course)

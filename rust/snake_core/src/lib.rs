@@ -13,8 +13,7 @@
 //!   its dense output and its buffers are in `integrator`.
 //! - [`bounds`]: the divergence bounds the integration checks (docs/model.md §9).
 //! - [`geometry`]: capsules, obstacles, walls, clearance.
-//! - [`env`], [`batch`], [`workers`]: the environment step, its parallel batch and the batch's
-//!   worker threads.
+//! - [`env`], [`batch`]: the environment step and its rayon-parallel batch.
 //! - [`args`]: the arguments of SnakeAvoid-v0, the public name of every environment setting.
 //! - [`scenarios`]: the scenario families and their draws (bit for bit numpy's).
 //! - [`render`]: frames drawn with tiny-skia.
@@ -36,7 +35,6 @@ pub mod scenarios;
 pub mod sim;
 pub mod steady;
 pub mod trace;
-pub mod workers;
 
 pub use bounds::Bounds;
 pub use error::{SimError, SimResult};
