@@ -98,6 +98,9 @@ def check_actions(actions: Any) -> np.ndarray:
         raise InvalidParameterTypeError(
             f"invalid actions = {show(actions)}: allowed (num_envs, {ACTION_DIM}) real numbers"
         ) from None
+    if any(len(row) != ACTION_DIM for row in rows):
+        shape = show([len(row) for row in rows])
+        raise InvalidParameterError(f"invalid actions: rows of lengths {shape}, allowed (num_envs, {ACTION_DIM})")
     return np.array([[number(f"actions[{i}][{j}]", x) for j, x in enumerate(row)] for i, row in enumerate(rows)])
 
 

@@ -8,6 +8,7 @@ use pyo3::sync::PyOnceLock;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyList, PyString, PyTuple};
 use snake_core::args::{env_arg, ArgField, ENV_ARGS};
 use snake_core::env::{observation_layout, EnvConfig, OBSTACLE_SLOTS};
+use snake_core::error::check_count;
 use snake_core::geometry::{Obstacle, Scenario, Shape};
 use snake_core::scenarios::{self, DrawnScenario, Family};
 use snake_core::{Infeasible, SwitchRule};
@@ -247,10 +248,19 @@ pub(crate) fn env_defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     Ok(d)
 }
 
+fn arg_obstacle_slots(v: &Bound<'_, PyAny>) -> PyResult<i64> {
+    let [lo, hi] = EnvConfig::OBSTACLE_SLOTS;
+    count("obstacle_slots", v, &format!("[{lo}, {hi}]"))
+}
+
 /// (name, low, high, unit) of every entry of an observation with `obstacle_slots` slots.
 #[pyfunction]
-#[pyo3(signature = (obstacle_slots = OBSTACLE_SLOTS))]
-pub(crate) fn observation_fields(py: Python<'_>, obstacle_slots: usize) -> PyResult<Bound<'_, PyList>> {
+#[pyo3(signature = (obstacle_slots = OBSTACLE_SLOTS as i64))]
+pub(crate) fn observation_fields(
+    py: Python<'_>,
+    #[pyo3(from_py_with = arg_obstacle_slots)] obstacle_slots: i64,
+) -> PyResult<Bound<'_, PyList>> {
+    let obstacle_slots = check_count("obstacle_slots", obstacle_slots, EnvConfig::OBSTACLE_SLOTS).map_err(to_py)?;
     let cfg = EnvConfig { obstacle_slots, ..EnvConfig::default() };
     cfg.validate().map_err(to_py)?;
     let list = PyList::empty(py);
