@@ -10,6 +10,7 @@ from snake_avoid._core import (
     OBS_DIM,
     InfeasibleSwitchError,
     InvalidParameterError,
+    InvalidParameterTypeError,
     NumericalError,
     Simulator,
 )
@@ -18,6 +19,7 @@ __all__ = [
     "OBS_DIM",
     "InfeasibleSwitchError",
     "InvalidParameterError",
+    "InvalidParameterTypeError",
     "NumericalError",
     "Simulator",
     "register_envs",
