@@ -107,10 +107,17 @@ print("usage ok", snake_avoid.__version__)
 def test_built_wheel_installs_in_a_fresh_venv_and_runs(tmp_path: Path) -> None:
     """`maturin build --release` gives one abi3 wheel for every CPython >= 3.10 that holds the
     shipped policy, the hand-tuned constants, py.typed, the stub and the licence; pip installs it
-    in a virtualenv without Rust and the usage recipe runs (set SNAKE_AVOID_WHEEL to run this)."""
+    in a virtualenv without Rust and the usage recipe runs. SNAKE_AVOID_WHEEL names a wheel (or its
+    folder) built already; without it the test builds one."""
     given = os.environ.get("SNAKE_AVOID_WHEEL")
     if not given:
-        pytest.skip("SNAKE_AVOID_WHEEL (a wheel built by maturin, or its folder) is not set")
+        out = tmp_path / "wheel"
+        built = subprocess.run(
+            [sys.executable, "-m", "maturin", "build", "--release", "--out", str(out)],
+            cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=1200,
+        )  # fmt: skip
+        assert built.returncode == 0, built.stderr[-3000:]
+        given = str(out)
     path = Path(given)
     wheels = sorted(path.glob("snake_avoid-*.whl")) if path.is_dir() else [path]
     assert len(wheels) == 1, wheels

@@ -79,7 +79,7 @@ class HandTuned:
     def act(self, obs: np.ndarray) -> np.ndarray:
         env = self._env
         points = env.core.body_points
-        head_y, tail_y = points[0, 1], points[:, 1].min()
+        head_y, tail_y = points[0, 1], env.core.tail_y
         obstacles = env.scenario.obstacles
         r = env._config["half_width"]
         if self._active is not None:
@@ -144,7 +144,7 @@ class Planner:
         here = env.core.copy()
         # Mid-episode, the gait may not be the nominal one: "return to it now" is a candidate too.
         off_nominal = not np.allclose(here.gait[:2], (cfg["nominal_w"], cfg["nominal_L"]))
-        tail_y = here.body_points[:, 1].min()
+        tail_y = here.tail_y
         ahead = sorted((o for o in env.scenario.obstacles if o.y + o.half_extents()[1] + r > tail_y), key=lambda o: o.y)
         if off_nominal and not ahead:
             return nominal[None].copy()

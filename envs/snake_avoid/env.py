@@ -351,7 +351,7 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         )
         course = None
         if frames["render_view"] == "scenario":
-            course = (self.scenario, float(self._core.body_points[:, 1].min()), float(self._core.stats()["progress"]))
+            course = (self.scenario, float(self._core.tail_y), float(self._core.stats()["progress"]))
         return camera_frame(
             self._core.render, body_length(self._config), frames["render_view"], frames["render_size"], course
         )

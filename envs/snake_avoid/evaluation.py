@@ -169,7 +169,7 @@ def run_episode(
         head.append(list(core_env.core.head))
         contact |= bool(info["contact"])
         if frames is not None:
-            frames.append(core_env.core.render())
+            frames.append(core_env.frame())
         if terminated or truncated:
             break
     s = core_env.core.stats()

@@ -171,8 +171,8 @@ class SnakeAvoidVectorEnv(VectorEnv):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int) or not 1 <= num_envs <= 100_000:
             raise _core.InvalidParameterError(f"invalid num_envs = {num_envs!r}: allowed [1, 100000]")
         threads = num_threads if num_threads is not None else min(os.cpu_count() or 1, num_envs)
-        if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= 256:
-            raise _core.InvalidParameterError(f"invalid num_threads = {threads!r}: allowed [1, 256]")
+        if isinstance(threads, bool) or not isinstance(threads, int):  # (the core checks its range)
+            raise _core.InvalidParameterError(f"invalid num_threads = {threads!r}: allowed an integer in [1, 256]")
         if max_episode_steps is not None and not (isinstance(max_episode_steps, int) and max_episode_steps >= 1):
             raise _core.InvalidParameterError(
                 f"invalid max_episode_steps = {max_episode_steps!r}: allowed None or >= 1"
@@ -228,7 +228,7 @@ class SnakeAvoidVectorEnv(VectorEnv):
     @property
     def dt(self) -> float:
         """Simulated seconds per env step."""
-        return float(self._config["decision_steps"] * self._config["dt"])
+        return float(self._core.dt)
 
     @property
     def scenarios(self) -> list[Scenario]:

@@ -298,6 +298,12 @@ impl BatchEnv {
         sb3_step(py, obs, &outcomes, &self.final_scratch)
     }
 
+    /// Simulated seconds per env step (the same for every env of the batch).
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.batch.envs()[0].config().step_duration()
+    }
+
     /// y of every env's rearmost body point (N,).
     fn tail_y<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
         self.batch.envs().iter().map(CoreEnv::tail_y).collect::<Vec<_>>().into_pyarray(py)

@@ -124,6 +124,11 @@ impl Env {
         let h = self.env.sim().head();
         (h[0], h[1])
     }
+    /// y of the rearmost body point, m.
+    #[getter]
+    fn tail_y(&self) -> f64 {
+        self.env.tail_y()
+    }
     #[getter]
     fn eta(&self) -> f64 {
         self.env.sim().eta()
