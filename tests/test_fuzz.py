@@ -102,6 +102,8 @@ ACTION_ENV.reset(seed=0)
     )
 )
 def test_any_action_steps_or_is_refused_unchanged(action: Any) -> None:
+    # Each example from the same state: the examples hypothesis draws do not depend on the order.
+    ACTION_ENV.reset(seed=0)
     step_or_refuse(ACTION_ENV, action)
 
 
@@ -185,6 +187,7 @@ def reset_or_refuse(env: SnakeAvoidEnv, **kwargs: Any) -> None:
 @fuzz(600)
 @given(scenario=SCENARIO)
 def test_any_scenario_is_taken_or_refused_unchanged(scenario: Any) -> None:
+    RESET_ENV.reset(seed=1)
     try:
         Scenario.from_dict(scenario)
     except InvalidParameterError:
@@ -202,6 +205,7 @@ def test_any_scenario_is_taken_or_refused_unchanged(scenario: Any) -> None:
     ),
 )
 def test_any_reset_options_reset_or_are_refused_unchanged(seed: Any, options: Any) -> None:
+    RESET_ENV.reset(seed=1)
     reset_or_refuse(RESET_ENV, seed=seed, options=options)
 
 
@@ -235,6 +239,7 @@ def vector_state(venv: SnakeAvoidVectorEnv) -> tuple[Any, ...]:
 )
 def test_the_vector_env_steps_resets_or_refuses_unchanged(actions: Any, seed: Any, mask: Any) -> None:
     venv = VECTOR_ENV
+    venv.reset(seed=0)
     before = vector_state(venv)
     try:
         obs, rewards, *_ = venv.step(actions)

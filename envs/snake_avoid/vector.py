@@ -255,7 +255,10 @@ class SnakeAvoidVectorEnv(VectorEnv):
                 raise _core.InvalidParameterError(f"invalid len(seed) = {len(seeds)}: allowed {self.num_envs}")
         options = check_options(options, (*RESET_OPTION_KEYS, "reset_mask"))
         # Everything is checked before anything changes.
-        mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)))
+        try:
+            mask = np.asarray(options.get("reset_mask", np.ones(self.num_envs, dtype=bool)))
+        except (TypeError, ValueError):  # ragged
+            mask = np.zeros(0, dtype=object)
         if mask.dtype != np.bool_:
             raise _core.InvalidParameterTypeError(f"invalid reset_mask of dtype {mask.dtype}: allowed bools")
         if mask.shape != (self.num_envs,):
