@@ -220,7 +220,9 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Action Space
     `Box(-1, 1, (3,), float32)`; finite values outside [-1, 1] are clipped, non-finite ones raise
-    `ValueError`.
+    `InvalidParameterError` (a `ValueError`), and anything but real numbers (bools, strings,
+    complex numbers) `InvalidParameterTypeError` (also a `TypeError`); a refused step changes
+    nothing.
 
     | Num | Action | Maps to | Default range | Unit |
     |-----|--------|---------|---------------|------|

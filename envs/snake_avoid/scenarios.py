@@ -55,6 +55,15 @@ The draws are made in the Rust core (`snake_core::scenarios`, where the ranges a
 for bit what the Generator's own `uniform` and `integers` calls would draw, so the batched env,
 which draws each sub-env's next episode inside its parallel step, gives the same scenarios as
 single envs.
+
+`Scenario.from_dict` refuses anything else than the format above with an InvalidParameterError
+naming the key (InvalidParameterTypeError, also a TypeError, for a value of the wrong type; every
+number a finite real, numpy scalars welcome), and the core checks the ranges
+(`_core.check_scenario`, which names the value it refuses and its range; at most MAX_OBSTACLES
+obstacles). `load` reads a file within `FileLimits` (its size, its scenarios, the obstacles of
+each and how deep its JSON nests; FILE_LIMITS by default, `load(path, FileLimits(max_bytes=...))`
+for others): a file beyond a limit is refused before it is parsed or built, naming the file and
+the limit.
 """
 
 from __future__ import annotations
