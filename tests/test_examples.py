@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -112,8 +113,11 @@ def test_built_wheel_installs_in_a_fresh_venv_and_runs(tmp_path: Path) -> None:
     given = os.environ.get("SNAKE_AVOID_WHEEL")
     if not given:
         out = tmp_path / "wheel"
+        # maturin's script beside this interpreter (the test extra installs it), else on PATH.
+        maturin = shutil.which("maturin", path=str(Path(sys.executable).parent)) or shutil.which("maturin")
+        assert maturin is not None, "maturin is not installed (the test extra has it)"
         built = subprocess.run(
-            [sys.executable, "-m", "maturin", "build", "--release", "--out", str(out)],
+            [maturin, "build", "--release", "--out", str(out)],
             cwd=Path(__file__).resolve().parents[1], capture_output=True, text=True, timeout=1200,
         )  # fmt: skip
         assert built.returncode == 0, built.stderr[-3000:]
