@@ -59,6 +59,7 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         "pretrain.episodes=2",
         "pretrain.epochs=1",
         "pretrain.dagger={rounds: 1, episodes: 2, every: 8, seed: 778000}",
+        "pretrain.planner={random: 16, refine: 8, keep: 2}",
     )
     (folder,) = runs.iterdir()
     return folder
@@ -89,6 +90,8 @@ def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     assert timing["timesteps"] >= 256 and 0 < timing["pretrain_seconds"] < timing["wall_seconds"]
     assert config["hyperparams"]["pretrain"]["episodes"] == 2
     fits = yaml.safe_load((trained_run / "pretrain.yml").read_text())
+    budget = {k: fits["planner_budget"][k] for k in ("random", "refine", "keep")}
+    assert budget == {"random": 16, "refine": 8, "keep": 2}
     assert fits["dagger_round_1"]["relabelled_states"] == len(np.load(trained_run / "relabelled.npz")["actions"]) > 0
     assert list(np.load(trained_run / "evaluations.npz")["timesteps"][:2]) == [0, 128]  # the clone, then PPO
 

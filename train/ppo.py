@@ -272,7 +272,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     Then the block's `dagger` rounds, if any: the clone drives `episodes` fresh training scenarios
     per round, the planner relabels every `every`-th state, and the clone is fit again (the
     relabelled states saved as run_dir/relabelled.npz). The fits go to run_dir/pretrain.yml."""
-    from snake_avoid.baselines import Planner
+    from snake_avoid.baselines import Planner, PlannerBudget
     from snake_avoid.demonstrations import Demonstrations, collect
     from train import bc
 
@@ -280,12 +280,13 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     episodes, seed = int(block.pop("episodes")), int(block.pop("seed"))
     perturb = float(block.pop("perturb", 0.0) or 0.0)
     dagger = dict(block.pop("dagger", None) or {})
+    planner = Planner(PlannerBudget(**(block.pop("planner", None) or {})))
     config = bc.CloneConfig(**block)
     if args.demos is not None:
         demos = Demonstrations.load(args.demos)
     else:
         demos = collect(
-            Planner(),
+            planner,
             training_scenarios(args, params, episodes, seed),
             env_kwargs_of(params),
             perturb=perturb,
@@ -299,6 +300,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
         "demonstrated_episodes": len(demos.success),
         "successful_episodes": len(kept.success),
         "cloned_steps": len(kept),
+        "planner_budget": dataclasses.asdict(planner.budget),
         **losses,
     }
     print(f"cloned {len(kept)} steps of {len(kept.success)} successful demonstrations: {losses}", flush=True)
@@ -312,7 +314,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
                 learner,
                 scenarios,
                 env_kwargs_of(params),
-                expert=Planner(),
+                expert=planner,
                 every=int(dagger["every"]),
                 env_id=args.env_id,
             )

@@ -150,22 +150,40 @@ class Planner:
             return nominal[None].copy()
         plan: list[np.ndarray] = []
         for o in ahead:
-            finish = o.y + o.half_extents()[1] + r
-            params = self._random_params(rng, self.budget.random)
-            if off_nominal and not plan:
-                params = np.vstack([params, (0, 0, self.budget.max_hold, nominal[0], nominal[1])])
-            scores, schedules, ends = self._evaluate(here, params, nominal, finish)
-            best = np.argsort(-scores)[: self.budget.keep]
-            refined = np.concatenate(
-                [self._perturb(rng, params[b], self.budget.refine // self.budget.keep) for b in best]
-            )
-            s2, sch2, end2 = self._evaluate(here, refined, nominal, finish)
-            k = int(np.argmax(np.concatenate([scores, s2])))
-            chosen = (schedules + sch2)[k][: np.concatenate([ends, end2])[k]]
+            passing = self._search(rng, here, o, nominal, r, first=off_nominal and not plan)
+            chosen = passing[0][1]
             for a in chosen:
                 here.step(tuple(float(x) for x in a))
             plan.extend(chosen)
         return np.array(plan, dtype=np.float32).reshape(-1, 3)
+
+    def _search(
+        self, rng: np.random.Generator, here: Any, o: Any, nominal: np.ndarray, r: float, first: bool
+    ) -> list[tuple[float, np.ndarray]]:
+        """Candidate plans past obstacle `o` from state `here`, best first, as (score, actions):
+        random candidates, then refinements of the best `keep`; the best of each refinement
+        group (its seed candidate or one of its refinements), so the plans differ."""
+        finish = o.y + o.half_extents()[1] + r
+        params = self._random_params(rng, self.budget.random)
+        if first:  # mid-episode off the nominal gait: "return to it now" is a candidate too
+            params = np.vstack([params, (0, 0, self.budget.max_hold, nominal[0], nominal[1])])
+        scores, schedules, ends = self._evaluate(here, params, nominal, finish)
+        best = np.argsort(-scores)[: self.budget.keep]
+        per_group = self.budget.refine // self.budget.keep
+        refined = np.concatenate([self._perturb(rng, params[b], per_group) for b in best])
+        s2, sch2, end2 = self._evaluate(here, refined, nominal, finish)
+        all_scores = np.concatenate([scores, s2])
+        all_schedules, all_ends = schedules + sch2, np.concatenate([ends, end2])
+        # Index k of the overall best first (as VERSION 1 chose), then each group's best.
+        k = int(np.argmax(all_scores))
+        ranked = [k]
+        for g, b in enumerate(best):
+            members = [int(b), *range(len(scores) + g * per_group, len(scores) + (g + 1) * per_group)]
+            top = max(members, key=lambda m: all_scores[m])
+            if top not in ranked:
+                ranked.append(top)
+        ranked = [ranked[0], *sorted(ranked[1:], key=lambda m: -all_scores[m])]
+        return [(float(all_scores[m]), all_schedules[m][: all_ends[m]]) for m in ranked]
 
     def _random_params(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """Rows (wait, fraction, hold, a_w, a_L); row 0 is 'never switch'."""
@@ -231,15 +249,67 @@ class Planner:
         return scores, schedules, ends
 
 
+@dataclass
+class BeamBudget(PlannerBudget):
+    """PlannerBudget, and the beam: partial plans kept after each obstacle, and the distinct
+    plans past the next obstacle tried from each."""
+
+    beam: int = 4
+    branch: int = 3
+
+
+class BeamPlanner(Planner):
+    """The Planner's search, but keeping after each obstacle the `beam` best partial plans by
+    their summed scores, each extended by its `branch` best distinct plans past the next
+    obstacle: a plan that passes one obstacle well but leaves the body badly placed for the next
+    can lose to another. About beam x branch / 2 times the Planner's cost from the second
+    obstacle on. Deterministic for a scenario."""
+
+    name = "beam"
+    VERSION = 1
+    budget: BeamBudget
+
+    def __init__(self, budget: BeamBudget | None = None, num_threads: int = 2) -> None:
+        super().__init__(budget or BeamBudget(), num_threads)
+
+    def plan(self, env: SnakeAvoidEnv) -> np.ndarray:
+        cfg = env._config
+        rng = np.random.default_rng(self.budget.seed)
+        r = cfg["half_width"]
+        nominal = env.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)
+        start = env.core.copy()
+        off_nominal = not np.allclose(start.gait[:2], (cfg["nominal_w"], cfg["nominal_L"]))
+        tail_y = start.tail_y
+        ahead = sorted((o for o in env.scenario.obstacles if o.y + o.half_extents()[1] + r > tail_y), key=lambda o: o.y)
+        if off_nominal and not ahead:
+            return nominal[None].copy()
+        beams: list[tuple[float, Any, list[np.ndarray]]] = [(0.0, start, [])]
+        for j, o in enumerate(ahead):
+            children = []
+            for total, state, plan in beams:
+                for score, chosen in self._search(rng, state, o, nominal, r, first=off_nominal and j == 0)[
+                    : self.budget.branch
+                ]:
+                    child = state.copy()
+                    for a in chosen:
+                        child.step(tuple(float(x) for x in a))
+                    children.append((total + score, child, [*plan, *chosen]))
+            children.sort(key=lambda c: -c[0])  # stable: ties keep the search's order
+            beams = children[: self.budget.beam]
+        return np.array(beams[0][2], dtype=np.float32).reshape(-1, 3)
+
+
 def make(name: str) -> Policy:
-    """A baseline by name: no_switch, handtuned, planner."""
+    """A baseline by name: no_switch, handtuned, planner, beam."""
     if name == "no_switch":
         return NoSwitch()
     if name == "handtuned":
         return HandTuned.tuned()
     if name == "planner":
         return Planner()
-    raise _core.InvalidParameterError(f"invalid baseline = {name!r}: allowed no_switch, handtuned, planner")
+    if name == "beam":
+        return BeamPlanner()
+    raise _core.InvalidParameterError(f"invalid baseline = {name!r}: allowed no_switch, handtuned, planner, beam")
 
 
-__all__ = ["HandTuned", "NoSwitch", "Planner", "PlannerBudget", "Policy", "make"]
+__all__ = ["BeamBudget", "BeamPlanner", "HandTuned", "NoSwitch", "Planner", "PlannerBudget", "Policy", "make"]
