@@ -16,8 +16,10 @@ same scenarios, passed at reset.
 
 Writes to `--out` (refused if not empty, unless `--overwrite`): `report.json` (schema below, the
 same bytes for the same evaluation), `timings.json` (wall times, which vary), `trajectories.png`
-and `success_vs_size.png`, and GIFs of the first `--videos` episodes. The planner's episodes are
-cached per (set, env, planner version), so a full table does not re-run it.
+and `success_vs_size.png`, `report.html` (one self-contained page of all of it, with a few
+episodes of every designer animated, failures first: `--animations`, snake_avoid.report_html) and
+GIFs of the first `--videos` episodes. The planner's episodes are cached per (set, env, planner
+version), so a full table does not re-run it.
 
 report.json, schema_version 1:
     schema_version, package_version,
@@ -48,7 +50,7 @@ import gymnasium as gym
 import numpy as np
 
 import snake_avoid
-from snake_avoid import baselines
+from snake_avoid import baselines, report_html
 from snake_avoid._core import InvalidParameterError
 from snake_avoid.env import SnakeAvoidEnv
 from snake_avoid.policy import SHIPPED, MlpPolicy, env_observation_hash, shipped_dir
@@ -62,6 +64,13 @@ DEFAULT_ENV_ID = "SnakeAvoid-v0"
 #: Held-out seed of an ad hoc draw: never used for training (seeds 1..16 + resets) or tuning (123).
 DEFAULT_SEED = 20261213
 DEFAULT_POLICIES = ("ppo", "handtuned", "planner", "no_switch")
+#: Episodes of each designer animated in report.html by default (failures first), their frames'
+#: (width, height) in pixels and the most frames of one (longer episodes keep every k-th step).
+ANIMATIONS = 3
+ANIMATION_SIZE = (240, 240)
+ANIMATION_FRAMES = 80
+#: How long the last frame of an animation is held, ms.
+ANIMATION_HOLD_MS = 2000
 
 #: (policy specs, scenarios, env id, overrides) -> {spec: its Episodes in scenario order}, for the
 #: specs it ran (the others run here): how `evaluate` shards the work (snake_avoid.distributed).
@@ -134,7 +143,7 @@ class Episode:
     #: None, "contact", "numerical" or "timeout".
     failure: str | None
     #: Index of the obstacle (in the scenario's order by y) or "left_wall"/"right_wall" nearest to
-    #: the body where a failed episode ended, and the link (1 = head) nearest to it.
+    #: the body where a failed episode ended, and the link (0 = the head link) nearest to it.
     failed_obstacle: int | str | None
     failed_link: int | None
     contact: bool
@@ -157,8 +166,15 @@ class Episode:
 
 
 def run_episode(
-    env: gym.Env[Any, Any], policy: Any, scenario: Scenario, frames: list[np.ndarray] | None = None, index: int = 0
+    env: gym.Env[Any, Any],
+    policy: Any,
+    scenario: Scenario,
+    frames: list[np.ndarray] | None = None,
+    index: int = 0,
+    frame_size: tuple[int, int] | None = None,
 ) -> Episode:
+    """`policy` on `scenario` in `env`; the frame after every step appended to `frames` if given
+    (at `frame_size`, default the env's `render_size`)."""
     obs, _ = env.reset(options={"scenario": scenario.to_dict()})
     core_env: SnakeAvoidEnv = env.unwrapped  # type: ignore[assignment]
     policy.reset(core_env)
@@ -169,7 +185,7 @@ def run_episode(
         head.append(list(core_env.core.head))
         contact |= bool(info["contact"])
         if frames is not None:
-            frames.append(core_env.frame())
+            frames.append(core_env.frame(size=frame_size))
         if terminated or truncated:
             break
     s = core_env.core.stats()
@@ -351,7 +367,7 @@ def run_policy(
 
             assert out is not None
             (out / "videos").mkdir(parents=True, exist_ok=True)
-            gif = out / "videos" / f"{spec.replace(':', '_').replace('/', '_')}_{i}.gif"
+            gif = out / "videos" / f"{report_html.slug(spec)}_{i}.gif"
             fps = env.metadata.get("render_fps", 20)
             imageio.mimsave(gif, frames, duration=1000 / fps, loop=0)  # type: ignore[arg-type]
     env.close()
@@ -361,6 +377,82 @@ def run_policy(
         tmp.write_text(json.dumps([{**e.record(), "head_path": []} for e in episodes]))
         tmp.replace(cache)
     return entry, episodes
+
+
+def choose_animated(episodes: Sequence[Episode], k: int) -> list[int]:
+    """The scenarios (indices) of up to `k` of a designer's episodes to animate: failures first,
+    one of each kind (contact, timeout, numerical; at an obstacle or at a wall) before the others,
+    in scenario order, and a success too if there is one and `k` >= 2."""
+    failures = [e for e in episodes if not e.success]
+    successes = [e for e in episodes if e.success]
+    n_success = min(len(successes), max(1 if k >= 2 else 0, k - len(failures)))
+    n_failures = min(len(failures), k - n_success)
+    seen: set[tuple[str | None, bool]] = set()
+    first: list[Episode] = []
+    rest: list[Episode] = []
+    for e in failures:
+        key = (e.failure, isinstance(e.failed_obstacle, str))
+        (rest if key in seen else first).append(e)
+        seen.add(key)
+    return sorted(e.scenario for e in [*(first + rest)[:n_failures], *successes[:n_success]])
+
+
+def outcome(e: Episode) -> tuple[Any, ...]:
+    return (e.success, e.failure, e.failed_obstacle, e.failed_link, e.steps)
+
+
+def write_animation(path: Path, frames: Sequence[np.ndarray], step_ms: float, failed: bool) -> None:
+    """A looping GIF of an episode's frames (one per env step, `step_ms` apart): at most
+    ANIMATION_FRAMES of them, evenly spread, first and last kept, each shown for the steps it
+    stands for; the last held ANIMATION_HOLD_MS, framed in red if the episode failed. One
+    palette for all frames (from the first, some middle ones and the last), no dithering: small,
+    and fast to write."""
+    from PIL import Image
+
+    keep = np.unique(np.linspace(0, len(frames) - 1, min(len(frames), ANIMATION_FRAMES)).round().astype(int))
+    kept = [frames[i] for i in keep]
+    last = kept[-1].copy()
+    if failed:
+        b = max(2, last.shape[0] // 60)
+        red = np.array([200, 30, 30], dtype=last.dtype)
+        last[:b], last[-b:], last[:, :b], last[:, -b:] = red, red, red, red
+    kept[-1] = last
+    sample = np.concatenate([kept[i] for i in sorted({0, len(kept) // 3, 2 * len(kept) // 3, len(kept) - 1})])
+    palette = Image.fromarray(sample).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+    images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in kept]
+    durations = [round(step_ms * (b - a)) for a, b in itertools.pairwise(keep)] + [ANIMATION_HOLD_MS]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=durations, loop=0)
+    tmp.replace(path)
+
+
+def record_animations(
+    spec: str,
+    scenarios: Sequence[Scenario],
+    episodes: Sequence[Episode],
+    indices: Sequence[int],
+    env_id: str,
+    overrides: dict[str, Any],
+    out: Path,
+) -> list[int]:
+    """Replay `spec` on the scenarios `indices` with frames (ANIMATION_SIZE) and write each as
+    `report_html.animation_path(out, spec, i)`; the indices written. A replay whose outcome
+    differs from `episodes[i]` (the report's) is not written: a caption must tell the truth."""
+    policy = make_policy(spec)
+    env, _, _ = policy_env(policy, env_id, overrides)
+    step_ms = 1000.0 / env.metadata.get("render_fps", 20)
+    written = []
+    for i in indices:
+        frames: list[np.ndarray] = []
+        episode = run_episode(env, policy, scenarios[i], frames, index=i, frame_size=ANIMATION_SIZE)
+        if outcome(episode) != outcome(episodes[i]):
+            print(f"  {spec}: the replay of scenario {i} differs from its episode: not animated", file=sys.stderr)
+            continue
+        write_animation(report_html.animation_path(out, spec, i), frames, step_ms, failed=not episode.success)
+        written.append(i)
+    env.close()
+    return written
 
 
 def evaluate(
@@ -374,10 +466,12 @@ def evaluate(
     env_overrides: dict[str, Any] | None = None,
     use_cache: bool = True,
     runner: Runner | None = None,
+    animations: int = ANIMATIONS,
 ) -> dict[str, Any]:
-    """Run every designer on `scenarios`; the report (written to `out` with the plots if given).
-    `runner` runs the episodes elsewhere first (snake_avoid.distributed.run_sharded): the same
-    report."""
+    """Run every designer on `scenarios`; the report (written to `out` with the plots and
+    report.html if given, `animations` episodes of each designer animated there, see
+    `choose_animated`). `runner` runs the episodes elsewhere first
+    (snake_avoid.distributed.run_sharded): the same report."""
     overrides = dict(env_overrides or {})
     set_spec = dict(set_spec or {"count": len(scenarios), "sha256": digest(scenarios)})
     results: dict[str, list[Episode]] = {}
@@ -414,8 +508,16 @@ def evaluate(
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         write_atomic(out / "report.json", json.dumps(report, indent=1, sort_keys=True) + "\n")
-        write_atomic(out / "timings.json", json.dumps({"seconds": timings}, indent=1) + "\n")
         plot(out, scenarios, results)
+        start = time.perf_counter()
+        for old in (out / report_html.ANIMATIONS_DIR).glob("*.gif"):
+            old.unlink()  # an earlier run's (--overwrite)
+        for spec in policy_specs if animations > 0 else []:
+            indices = choose_animated(results[spec], animations)
+            record_animations(spec, scenarios, results[spec], indices, env_id, overrides, out)
+        report_html.write(report, out, scenarios)
+        timings["animations_and_html"] = time.perf_counter() - start
+        write_atomic(out / "timings.json", json.dumps({"seconds": timings}, indent=1) + "\n")
     return report
 
 
@@ -511,6 +613,13 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--out", type=Path, default=Path("eval_out"), help="output folder")
     p.add_argument("--overwrite", action="store_true", help="write into a non-empty --out")
     p.add_argument("--videos", type=int, default=0, help="record GIFs of the first K episodes of every designer")
+    p.add_argument(
+        "--animations",
+        type=int,
+        default=ANIMATIONS,
+        metavar="K",
+        help=f"episodes of every designer animated in report.html, failures first (default {ANIMATIONS}; 0: none)",
+    )
     p.add_argument("--no-cache", action="store_true", help="re-run the planner even if its episodes are cached")
     p.add_argument(
         "--ray",
@@ -527,6 +636,8 @@ def main(argv: list[str] | None = None) -> None:
         p.error(f"--out {args.out} is not empty: pass --overwrite to replace its files, or another folder")
     if args.episodes < 1:
         p.error(f"--episodes {args.episodes}: allowed >= 1")
+    if args.animations < 0 or args.videos < 0:
+        p.error("--animations and --videos: allowed >= 0")
     if args.set is not None:
         scenarios, set_spec = build(args.set), SETS[args.set].spec()
     elif args.scenarios is not None:
@@ -564,6 +675,7 @@ def main(argv: list[str] | None = None) -> None:
             env_overrides=parse_env_kwargs(args.env),
             use_cache=not args.no_cache,
             runner=runner,
+            animations=args.animations,
         )
     except distributed.DistributedError as e:
         sys.exit(f"python -m snake_avoid.evaluation: error: {e}")
@@ -571,7 +683,7 @@ def main(argv: list[str] | None = None) -> None:
     if report["paired"]:
         print("\npaired (same scenarios):")
         print(paired_table(report["paired"]))
-    print(f"\nwrote {args.out}/report.json, timings.json, trajectories.png, success_vs_size.png")
+    print(f"\nwrote {args.out}/report.json, report.html, timings.json, trajectories.png, success_vs_size.png")
 
 
 if __name__ == "__main__":
