@@ -60,6 +60,8 @@ class Simulator:
         phase: float = 0.0,
         head: tuple[float, float] = ...,
     ) -> Simulator: ...
+    # rule: "continuous" (paper eq. 12, Fig. 8 Case 2), "slope_reversed" (Fig. 8 Case 1) or
+    # "naive" (psi = 0, Fig. 7); infeasible: "defer" or "raise".
     def switch(
         self, w: float, L: float, at_eta: float | None = None, rule: str = "continuous", infeasible: str = "defer"
     ) -> float: ...

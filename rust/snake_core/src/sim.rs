@@ -165,7 +165,7 @@ pub struct PendingSwitch {
     pub rule: SwitchRule,
 }
 
-/// What to do when a continuous switch is infeasible at the requested point (|theta_sw| > w_b).
+/// What to do when a switch that keeps theta_d is infeasible at the requested point (|theta_sw| > w_b).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Infeasible {
     /// Fail with [`SimError::InfeasibleSwitch`]; nothing changes.
@@ -370,7 +370,7 @@ impl Simulator {
         check_range("at_eta", at_eta, -1e12, 1e12)?;
         let current = self.gait();
         let mut eta = at_eta.max(self.eta());
-        if rule == SwitchRule::Continuous && current.angle(eta).abs() > gait.w {
+        if rule.keeps_angle() && current.angle(eta).abs() > gait.w {
             match infeasible {
                 Infeasible::Reject => {
                     return Err(SimError::InfeasibleSwitch {

@@ -46,6 +46,16 @@ pub enum SwitchRule {
     Continuous,
     /// psi_b = 0 (paper Fig. 7): theta_d jumps and the head settles on an offset trace.
     Naive,
+    /// theta_d continuous but the sign of its slope flipped (paper Fig. 8, Case 1): the curve
+    /// has a corner, which the paper rejects for its torque peaks. Needs |theta_sw| <= w_b.
+    SlopeReversed,
+}
+
+impl SwitchRule {
+    /// Whether the rule keeps theta_d continuous, and so needs |theta_sw| <= w_b.
+    pub fn keeps_angle(self) -> bool {
+        self != SwitchRule::Naive
+    }
 }
 
 /// theta_d(eta) = w sin(k eta + psi) with its first two derivatives in eta.
@@ -87,15 +97,17 @@ impl Serpenoid {
         let k_b = gait.k();
         match rule {
             SwitchRule::Naive => Ok(0.0),
-            SwitchRule::Continuous => {
+            SwitchRule::Continuous | SwitchRule::SlopeReversed => {
                 let (theta_sw, slope, _) = self.angle_derivs(eta_sw);
                 // Tolerate round-off at a deferred switch, which fires where |theta_sw| = w_b.
                 if theta_sw.abs() > gait.w * (1.0 + 1e-9) {
                     return Err(SimError::InfeasibleSwitch { eta_sw, theta_sw_abs: theta_sw.abs(), w_b: gait.w });
                 }
                 let a = (theta_sw / gait.w).clamp(-1.0, 1.0).asin();
-                // Paper eq. 12 (corrected): keep theta_d and the sign of its slope.
-                Ok(if slope >= 0.0 { a - k_b * eta_sw } else { PI - a - k_b * eta_sw })
+                // Paper eq. 12 (corrected): keep theta_d and the sign of its slope (Case 2); Case 1
+                // (Fig. 8) takes the other branch, where the slope has the opposite sign.
+                let rising = (slope >= 0.0) == (rule == SwitchRule::Continuous);
+                Ok(if rising { a - k_b * eta_sw } else { PI - a - k_b * eta_sw })
             }
         }
     }
@@ -543,6 +555,28 @@ mod tests {
         trace.restart(Gait::default(), 0.0, [0.0, 0.0]);
         changed(&trace, true);
         assert_eq!(trace, Trace::new(Gait::default(), 0.0, [0.0, 0.0]), "the revision is not part of the value");
+    }
+
+    /// Case 1 (paper Fig. 8) keeps theta_d and reverses its slope, where Case 2 keeps the slope's
+    /// sign, at rising and falling switch points alike; both refuse |theta_sw| > w_b.
+    #[test]
+    fn slope_reversed_switch_keeps_angle_and_flips_slope_sign() {
+        for (i, eta_sw) in [0.3, 1.7, 3.1, 4.4, 6.0, 7.9].iter().enumerate() {
+            let gait = Gait::new(0.8 + 0.05 * i as f64, 1.5 + 0.4 * i as f64).unwrap();
+            let old = Serpenoid::new(Gait::default(), 0.2);
+            let before = old.angle_derivs(*eta_sw);
+            for (rule, flips) in [(SwitchRule::SlopeReversed, true), (SwitchRule::Continuous, false)] {
+                let new = Serpenoid::new(gait, old.switched_phase(*eta_sw, gait, rule).unwrap());
+                let after = new.angle_derivs(*eta_sw);
+                assert!((before.0 - after.0).abs() < 1e-14, "{rule:?} at {eta_sw}: {before:?} {after:?}");
+                assert!(before.1.abs() > 1e-3 && after.1.abs() > 1e-3, "a switch point off the crests");
+                assert_eq!(before.1 * after.1 < 0.0, flips, "{rule:?} at {eta_sw}: slope {} -> {}", before.1, after.1);
+            }
+        }
+        let crest = Serpenoid::new(Gait::default(), 0.0);
+        let err = crest.switched_phase(2.5, Gait::new(0.3, 2.0).unwrap(), SwitchRule::SlopeReversed);
+        assert!(matches!(err, Err(SimError::InfeasibleSwitch { .. })));
+        assert!(SwitchRule::SlopeReversed.keeps_angle() && !SwitchRule::Naive.keeps_angle());
     }
 
     #[test]

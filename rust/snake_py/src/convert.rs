@@ -95,8 +95,9 @@ pub(crate) fn points_array<'py>(py: Python<'py>, pts: &[[f64; 2]]) -> Bound<'py,
 pub(crate) fn parse_rule(rule: &str) -> PyResult<SwitchRule> {
     match rule {
         "continuous" => Ok(SwitchRule::Continuous),
+        "slope_reversed" => Ok(SwitchRule::SlopeReversed),
         "naive" => Ok(SwitchRule::Naive),
-        _ => Err(invalid("rule", rule, "'continuous' or 'naive'")),
+        _ => Err(invalid("rule", rule, "'continuous', 'slope_reversed' or 'naive'")),
     }
 }
 

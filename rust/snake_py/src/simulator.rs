@@ -169,8 +169,11 @@ impl Simulator {
     }
 
     /// Switch to gait (w, L) when eta_1 reaches `at_eta` (default: now). `rule` is "continuous"
-    /// (paper eq. 12, corrected) or "naive" (psi = 0); `infeasible` is "defer" (to the first point
-    /// where |theta_d| <= w) or "raise". Returns the arc length at which the switch fires.
+    /// (paper eq. 12, corrected: theta_d and the sign of its slope kept, Case 2 of Fig. 8),
+    /// "slope_reversed" (theta_d kept, its slope's sign flipped: Fig. 8's Case 1) or "naive"
+    /// (psi = 0, Fig. 7); `infeasible` is "defer" (to the first point where |theta_d| <= w) or
+    /// "raise", for the two rules that keep theta_d. Returns the arc length at which the switch
+    /// fires.
     #[pyo3(signature = (w, L, at_eta=None, rule="continuous".to_string(), infeasible="defer".to_string()),
         text_signature = "(self, w, L, at_eta=None, rule='continuous', infeasible='defer')")]
     #[allow(non_snake_case)]
