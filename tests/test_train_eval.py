@@ -59,7 +59,8 @@ def trained_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         "pretrain.episodes=2",
         "pretrain.epochs=1",
         "pretrain.dagger={rounds: 1, episodes: 2, every: 8, seed: 778000}",
-        "pretrain.planner={random: 16, refine: 8, keep: 2}",
+        "pretrain.teacher=beam",
+        "pretrain.planner={random: 16, refine: 8, keep: 2, beam: 2, branch: 2}",
     )
     (folder,) = runs.iterdir()
     return folder
@@ -90,8 +91,8 @@ def test_training_writes_a_complete_run_folder(trained_run: Path) -> None:
     assert timing["timesteps"] >= 256 and 0 < timing["pretrain_seconds"] < timing["wall_seconds"]
     assert config["hyperparams"]["pretrain"]["episodes"] == 2
     fits = yaml.safe_load((trained_run / "pretrain.yml").read_text())
-    budget = {k: fits["planner_budget"][k] for k in ("random", "refine", "keep")}
-    assert budget == {"random": 16, "refine": 8, "keep": 2}
+    budget = {k: fits["planner_budget"][k] for k in ("random", "refine", "keep", "beam", "branch")}
+    assert fits["teacher"] == "beam" and budget == {"random": 16, "refine": 8, "keep": 2, "beam": 2, "branch": 2}
     assert fits["dagger_round_1"]["relabelled_states"] == len(np.load(trained_run / "relabelled.npz")["actions"]) > 0
     assert list(np.load(trained_run / "evaluations.npz")["timesteps"][:2]) == [0, 128]  # the clone, then PPO
 
@@ -202,6 +203,7 @@ def test_benchmark_fills_in_its_unset_settings_once() -> None:
         ("no_such=1", "unknown hyperparameter 'no_such'"),
         ("pretrain.no_such=1", "unknown hyperparameter 'pretrain.no_such'"),
         ("n_steps.x=1", "unknown hyperparameter block 'n_steps'"),
+        ("pretrain.teacher=astar", "invalid pretrain.teacher 'astar': allowed planner, beam"),
     ],
 )
 def test_unknown_hyperparameter_override_is_refused(override: str, message: str) -> None:

@@ -67,8 +67,10 @@ SnakeAvoid-v0: &v0
     # clone 67.5% at 0 steps, against 78%); 0.1: 92.0% / 0.81 m / 0.0004 m (72.5%); pretraining
     # took 473 s and 727 s (beside another run) instead of 290 s.
     perturb: 0.0
-    # The planner's search budget for demonstrations and DAgger labels (keys of
-    # snake_avoid.baselines.PlannerBudget, e.g. {random: 32, refine: 16}); null: its default.
+    # The teacher of the demonstrations and DAgger labels: planner (greedy, obstacle by
+    # obstacle) or beam (snake_avoid.baselines.BeamPlanner), and its search budget (keys of
+    # PlannerBudget, or BeamBudget for beam, e.g. {random: 32, refine: 16}); null: the default.
+    teacher: planner
     planner: null
     # DAgger rounds after the clone (train/bc.py), e.g. {rounds: 2, episodes: 80, every: 2,
     # seed: 778000}: the clone drives `episodes` training scenarios (seeds seed + 1000 r + i), the
