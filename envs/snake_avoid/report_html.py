@@ -25,7 +25,7 @@ from typing import Any
 
 from snake_avoid.scenarios import Scenario
 
-__all__ = ["ANIMATIONS_DIR", "PLOTS", "animation_path", "describe_failure", "render", "slug", "write"]
+__all__ = ["ANIMATIONS_DIR", "PLOTS", "animation_path", "describe_failure", "outcome_place", "render", "slug", "write"]
 
 #: Plots the evaluation writes, in the page's order (other `*.png` of the folder follow).
 PLOTS: dict[str, str] = {
@@ -51,7 +51,7 @@ code { font: 13px ui-monospace, "DejaVu Sans Mono", monospace; background: var(-
 .scroll { overflow-x: auto; }
 table { border-collapse: collapse; margin: 6px 0 10px; background: #fff; font-size: 14px;
         font-variant-numeric: tabular-nums; }
-th, td { border: 1px solid var(--line); padding: 4px 8px; }
+th, td { border: 1px solid var(--line); padding: 4px 7px; }
 th { background: var(--head); text-align: left; font-weight: 600; }
 td.num, th.num { text-align: right; white-space: nowrap; }
 tbody tr:nth-child(even) td { background: #f6f7f9; }
@@ -142,19 +142,24 @@ def link_name(link: int | None) -> str:
     return f"link {link}" + (" (the head link)" if link == 0 else "")
 
 
-def describe_failure(record: dict[str, Any], scenario: Scenario | None = None) -> str:
-    """An episode record's outcome in words, e.g. "contact: obstacle 2 hit by link 0 (the head
-    link)"; "passed in 21.5 s" for a success."""
+def outcome_place(record: dict[str, Any], scenario: Scenario | None = None) -> str:
+    """Where a failed episode ended, in words ("obstacle 2 hit by link 0 (the head link)");
+    "passed in 21.5 s" for a success."""
     if record["success"]:
         return f"passed in {number(record['time_to_pass'], 1)} s"
-    kind = record["failure"]
     where = obstacle_name(record["failed_obstacle"], scenario)
     link = link_name(record["failed_link"])
-    if kind == "contact":
-        return f"contact: {where} hit by {link}"
-    if kind == "timeout":
-        return f"timeout: ended nearest to {where}, {link} nearest to it"
-    return f"{kind} failure: ended nearest to {where}, {link} nearest to it"
+    if record["failure"] == "contact":
+        return f"{where} hit by {link}"
+    return f"ended nearest to {where}, {link} nearest to it"
+
+
+def describe_failure(record: dict[str, Any], scenario: Scenario | None = None) -> str:
+    """An episode record's outcome in words, e.g. "contact: obstacle 2 hit by link 0 (the head
+    link)", "timeout: ended nearest to the left wall, link 3 nearest to it"; "passed in 21.5 s"
+    for a success."""
+    place = outcome_place(record, scenario)
+    return place if record["success"] else f"{record['failure']}: {place}"
 
 
 def set_description(s: dict[str, Any]) -> str:
@@ -190,7 +195,7 @@ def summary_table(policies: dict[str, Any]) -> str:
                 text = e(value)
             elif key == "success_rate":
                 lo, hi = s["success_ci95"]
-                text = f'{percent(value)} <span class="ci">[{lo:.2f}, {hi:.2f}]</span>'
+                text = f'{percent(value)}<br><span class="ci">[{lo:.2f}, {hi:.2f}]</span>'
             elif key.endswith("_rate"):
                 text = percent(value)
             else:
@@ -329,6 +334,7 @@ def animations_section(
             i = int(r["scenario"])
             sc = scenarios[i] if scenarios is not None and i < len(scenarios) else None
             outcome = describe_failure(r, sc)
+            place = outcome_place(r, sc)
             walls = "walls" if r["corridor"] else "open field"
             tag = (
                 '<span class="tag ok">passed</span>'
@@ -339,7 +345,7 @@ def animations_section(
                 f'<figure class="card{"" if r["success"] else " failed"}" id="anim-{e(slug(name))}-{i}">'
                 f'<img src="{data_uri(gif, "image/gif")}" alt="{e(name)}, scenario {i}: {e(outcome)}">'
                 f"<figcaption>{tag}<b>scenario {i}</b> ({e(r['family'])}, {e(r['obstacles'])} obstacles, {walls}), "
-                f"{e(r['steps'])} steps: {e(outcome)}</figcaption></figure>"
+                f"{e(r['steps'])} steps: {e(place)}</figcaption></figure>"
             )
         body = f'<div class="cards">{"".join(cards)}</div>' if cards else '<p class="note">No animated episodes.</p>'
         parts.append(f'<h3 id="episodes-{e(slug(name))}">{e(name)}</h3>{body}')
