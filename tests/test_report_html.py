@@ -52,7 +52,7 @@ def evaluated(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict[str, Any],
 @pytest.fixture(scope="module")
 def browser() -> Iterator[webdriver.Chrome]:
     """Headless chromium through the system chromedriver (never Selenium Manager, which would
-    download one), recording the console."""
+    download one), recording the console and the DevTools network events."""
     assert CHROMIUM.is_file(), f"no {CHROMIUM}: {INSTALL}"
     assert CHROMEDRIVER.is_file(), f"no {CHROMEDRIVER}: {INSTALL}"
     options = webdriver.ChromeOptions()
@@ -65,7 +65,7 @@ def browser() -> Iterator[webdriver.Chrome]:
         "--window-size=1280,1400",
     ):
         options.add_argument(arg)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
     driver = webdriver.Chrome(service=Service(executable_path=str(CHROMEDRIVER)), options=options)
     try:
         yield driver
@@ -73,15 +73,19 @@ def browser() -> Iterator[webdriver.Chrome]:
         driver.quit()
 
 
-def open_page(driver: webdriver.Chrome, path: Path) -> tuple[list[dict[str, Any]], list[list[Any]]]:
-    """Load `path`; (the console's SEVERE entries, [complete, naturalWidth, alt] of every image)."""
+def open_page(driver: webdriver.Chrome, path: Path) -> tuple[list[dict[str, Any]], list[list[Any]], list[str]]:
+    """Load `path`; (the console's SEVERE entries, [complete, naturalWidth, alt] of every image,
+    the URL of every request but the page's own; data URIs count as requests too)."""
     driver.get_log("browser")  # drop what an earlier page logged
+    driver.get_log("performance")
     driver.get(path.resolve().as_uri())
     images = driver.execute_script(
         "return Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.getAttribute('alt')])"
     )
     severe = [entry for entry in driver.get_log("browser") if entry["level"] == "SEVERE"]
-    return severe, images
+    events = [json.loads(entry["message"])["message"] for entry in driver.get_log("performance")]
+    urls = [m["params"]["request"]["url"] for m in events if m["method"] == "Network.requestWillBeSent"]
+    return severe, images, [u for u in urls if u != path.resolve().as_uri()]
 
 
 def gifs(out: Path) -> list[Path]:
@@ -92,7 +96,7 @@ def test_the_page_loads_without_console_errors_with_a_row_per_designer_and_every
     browser: webdriver.Chrome, evaluated: tuple[dict[str, Any], Path, list[Scenario]], tmp_path: Path
 ) -> None:
     _, out, _ = evaluated
-    severe, images = open_page(browser, out / "report.html")
+    severe, images, requests = open_page(browser, out / "report.html")
     assert severe == []
     rows = browser.find_elements(By.CSS_SELECTOR, "#summary tbody tr")
     assert [r.get_attribute("data-policy") for r in rows] == POLICIES
@@ -101,6 +105,10 @@ def test_the_page_loads_without_console_errors_with_a_row_per_designer_and_every
     assert len(images) == 2 + len(gifs(out)) and len(gifs(out)) >= len(POLICIES)
     assert [alt for _, _, alt in images[:2]] == ["trajectories.png", "success_vs_size.png"]
     assert all(complete and width > 0 for complete, width, _ in images), images
+    # Self-contained: nothing fetched but its own data URIs (one per image), no script.
+    assert requests and all(u.startswith("data:image/") for u in requests)
+    text = (out / "report.html").read_text()
+    assert "<script" not in text and "http:" not in text and "https:" not in text
     for table in ("by-family", "by-count", "by-walls", "failures", "paired"):
         assert browser.find_elements(By.CSS_SELECTOR, f"#{table} tbody tr"), table
     assert len(browser.find_elements(By.CSS_SELECTOR, "#paired tbody tr")) == 3
@@ -111,11 +119,16 @@ def test_the_page_loads_without_console_errors_with_a_row_per_designer_and_every
 
 def test_the_checks_see_a_broken_page(browser: webdriver.Chrome, tmp_path: Path) -> None:
     """The same checks on a page with a missing image: the console has its error, the image no
-    width (so the test above would fail on such a page)."""
+    width, a file beside it is a request (so the test above would fail on such a page)."""
     page = tmp_path / "broken.html"
-    page.write_text('<!DOCTYPE html><html><head><link rel="icon" href="data:,"></head><body><img src="no.png" alt="x">')
-    severe, images = open_page(browser, page)
-    assert severe and images == [[True, 0, "x"]]
+    Image.new("RGB", (4, 4)).save(tmp_path / "beside.png")
+    page.write_text(
+        '<!DOCTYPE html><html><head><link rel="icon" href="data:,"></head>'
+        '<body><img src="no.png" alt="x"><img src="beside.png" alt="y">'
+    )
+    severe, images, requests = open_page(browser, page)
+    assert severe and images == [[True, 0, "x"], [True, 4, "y"]]
+    assert requests == [(tmp_path / "no.png").as_uri(), (tmp_path / "beside.png").as_uri()]
 
 
 def test_every_designer_has_animated_episodes_and_a_failure_names_its_obstacle_and_link(
