@@ -16,8 +16,10 @@ opens offline and can be mailed as one file. Every text from the report is escap
 from __future__ import annotations
 
 import base64
+import hashlib
 import html
 import json
+import re
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from pathlib import Path
@@ -95,8 +97,12 @@ SUMMARY_COLUMNS: list[tuple[str, str, str]] = [
 
 
 def slug(spec: str) -> str:
-    """A designer's spec as a file name's stem (`ppo:runs/x` -> `ppo_runs_x`)."""
-    return spec.replace(":", "_").replace("/", "_").replace("\\", "_")
+    """A designer's spec as a file name's stem: `ppo:runs/x` -> `ppo_runs_x` (every character but
+    letters, digits, `.`, `-` and `_` replaced by `_`; a long one cut, with a hash of the whole)."""
+    stem = re.sub(r"[^\w.-]", "_", spec, flags=re.ASCII)
+    if len(stem) > 80:
+        stem = f"{stem[:60]}_{hashlib.sha256(spec.encode()).hexdigest()[:12]}"
+    return stem
 
 
 def animation_path(out: Path, spec: str, scenario: int) -> Path:
