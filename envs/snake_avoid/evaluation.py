@@ -65,7 +65,7 @@ DEFAULT_ENV_ID = "SnakeAvoid-v0"
 DEFAULT_SEED = 20261213
 DEFAULT_POLICIES = ("ppo", "handtuned", "planner", "no_switch")
 #: Episodes of each designer animated in report.html by default (failures first), their frames'
-#: (width, height) in pixels and the most frames of one (longer episodes keep every k-th step).
+#: (width, height) in pixels and the most frames of one (a longer episode keeps evenly spread steps).
 ANIMATIONS = 3
 ANIMATION_SIZE = (240, 240)
 ANIMATION_FRAMES = 80
@@ -413,9 +413,9 @@ def write_animation(path: Path, frames: Sequence[np.ndarray], step_ms: float, fa
     kept = [frames[i] for i in keep]
     last = kept[-1].copy()
     if failed:
-        b = max(2, last.shape[0] // 60)
+        w = max(2, last.shape[0] // 60)
         red = np.array([200, 30, 30], dtype=last.dtype)
-        last[:b], last[-b:], last[:, :b], last[:, -b:] = red, red, red, red
+        last[:w], last[-w:], last[:, :w], last[:, -w:] = red, red, red, red
     kept[-1] = last
     sample = np.concatenate([kept[i] for i in sorted({0, len(kept) // 3, 2 * len(kept) // 3, len(kept) - 1})])
     palette = Image.fromarray(sample).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
