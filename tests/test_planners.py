@@ -39,3 +39,12 @@ def test_baselines_by_name() -> None:
     assert type(make("planner")) is Planner
     with pytest.raises(_core.InvalidParameterError, match="allowed no_switch, handtuned, planner, beam"):
         make("astar")
+
+
+def test_the_beam_passes_a_dense_scene_where_the_greedy_planner_hits_an_obstacle(dense_env: gym.Env) -> None:
+    from snake_avoid.evaluation import run_episode
+
+    scenario = build("dense_val")[3]  # six obstacles; found by running both on dense_val[:40]
+    greedy, beam = (run_episode(dense_env, p, scenario, index=3) for p in (Planner(), BeamPlanner()))
+    assert not greedy.success and greedy.failure == "contact"
+    assert beam.success
