@@ -49,7 +49,7 @@ const DECISION_STEPS: [i64; 2] = [EnvConfig::DECISION_STEPS[0] as i64, EnvConfig
 const OBSTACLE_SLOTS: [i64; 2] = [EnvConfig::OBSTACLE_SLOTS[0] as i64, EnvConfig::OBSTACLE_SLOTS[1] as i64];
 
 /// Every argument of SnakeAvoid-v0, once, in the order Python lists them.
-pub const ENV_ARGS: [EnvArg; 34] = [
+pub const ENV_ARGS: [EnvArg; 37] = [
     EnvArg {
         name: "n",
         field: ArgField::Count { range: N_RANGE, get: |c| c.robot.n as i64, set: |c, n| c.robot.n = n as usize },
@@ -101,6 +101,9 @@ pub const ENV_ARGS: [EnvArg; 34] = [
         },
     },
     EnvArg { name: "look_ahead", field: ArgField::OptionalReal(|c| &mut c.look_ahead) },
+    real("controller_mass_scale", |c| &mut c.model_error.mass_scale),
+    real("controller_friction_scale", |c| &mut c.model_error.friction_scale),
+    real("observation_noise", |c| &mut c.observation_noise),
 ];
 
 /// The argument named `name`, if any.
@@ -113,7 +116,7 @@ mod tests {
     use super::*;
     use crate::env::RewardWeights;
     use crate::error::SimError;
-    use crate::params::{ControllerParams, Gait, IntegrationParams};
+    use crate::params::{ControllerParams, Gait, IntegrationParams, ModelError};
 
     /// Every leaf field of a config, formatted, in a fixed order. The destructuring is exhaustive:
     /// a field added to the config fails to compile here until it is listed (and the table is
@@ -143,6 +146,8 @@ mod tests {
             terminate_on_contact,
             obstacle_slots,
             look_ahead,
+            model_error: ModelError { mass_scale, friction_scale },
+            observation_noise,
         } = *c;
         let reals = [
             l,
@@ -173,6 +178,9 @@ mod tests {
             clearance_margin,
             axis_peak,
             failure,
+            mass_scale,
+            friction_scale,
+            observation_noise,
         ];
         let mut out = vec![format!("{n}"), format!("{torque_limit:?}"), format!("{decision_steps}")];
         out.push(format!("{terminate_on_contact}"));

@@ -14,7 +14,7 @@
 //! robots, gaits and switches in `tests/properties.rs`).
 
 use crate::error::{SimError, SimResult};
-use crate::params::{ControllerParams, Gait, RobotParams};
+use crate::params::{ControllerParams, Gait, ModelError, RobotParams};
 
 /// The divergence bounds of one robot and controller; see the module documentation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -49,6 +49,13 @@ impl Bounds {
 
     /// The bounds of `robot` under `ctrl`, without a lateral bound.
     pub fn new(robot: &RobotParams, ctrl: &ControllerParams) -> Self {
+        Self::with_model_error(robot, ctrl, &ModelError::EXACT)
+    }
+
+    /// The bounds of `robot` under `ctrl` computing its torques with `model_error`: without a
+    /// torque limit, the power bound grows by the largest scale of the controller's model (its
+    /// K of paper eq. 11 is at most that many times the exact model's); otherwise as `new`.
+    pub fn with_model_error(robot: &RobotParams, ctrl: &ControllerParams, model_error: &ModelError) -> Self {
         let speed = Self::FACTOR * ctrl.speed;
         let rate = speed * Gait::W_MAX * std::f64::consts::FRAC_PI_2 / Gait::L_MIN;
         let n = robot.n as f64;
@@ -58,7 +65,7 @@ impl Bounds {
             None => {
                 let gains = ctrl.alpha + ctrl.beta.sqrt() + ctrl.vartheta + ctrl.xi.sqrt();
                 let friction = n * (robot.c_t * speed * speed + robot.c_r * rate * rate);
-                Self::FACTOR * Self::FACTOR * kinetic_energy * (rate + gains) + friction
+                (Self::FACTOR * Self::FACTOR * kinetic_energy * (rate + gains) + friction) * model_error.largest_scale()
             }
         };
         Self { speed, rate, kinetic_energy, power, lateral: f64::INFINITY }

@@ -2,13 +2,14 @@
 //!
 //! Constraints F1 = l (theta_1 - theta_d(eta_1)) and F2 = eta_1 - gamma(t), gamma = V t, are
 //! driven to zero by imposing linear error dynamics on them; the desired accelerations are
-//! mapped to joint torques with the minimum-norm solution u = B^T (B B^T)^-1 K (eq. 11).
+//! mapped to joint torques with the minimum-norm solution u = B^T (B B^T)^-1 K (eq. 11), K built
+//! from the controller's model of the plant ([`ModelError`]: exact by default).
 
 use crate::dynamics::{solve2, Links, Mat2, Scratch, Terms, Vec2};
 use crate::error::{SimError, SimResult};
 use crate::fastmath;
 use crate::lanes::{MulAdd, F2};
-use crate::params::ControllerParams;
+use crate::params::{ControllerParams, ModelError};
 use crate::trace::Serpenoid;
 
 /// What the controller computed at one state (the torques go to `Scratch::torque`).
@@ -24,9 +25,12 @@ pub struct ControlOutput {
     pub f2_rate: f64,
     /// Smallest singular value of B.
     pub sigma_min: f64,
+    /// Some joint torque was clipped to the torque limit.
+    pub saturated: bool,
 }
 
-/// Compute the torques for state (theta_1, eta_1, nu) at time t following `gait`.
+/// Compute the torques for state (theta_1, eta_1, nu) at time t following `gait`, with the
+/// exact model of the plant (`terms`).
 #[allow(clippy::too_many_arguments)]
 pub fn control(
     ctrl: &ControllerParams,
@@ -40,10 +44,12 @@ pub fn control(
     s: &mut Scratch,
 ) -> SimResult<ControlOutput> {
     let phase = fastmath::sin_cos(gait.k * eta_1 + gait.psi);
-    let (out, y) = plan(ctrl, l, t, theta_1, eta_1, nu, gait, phase, terms)?;
+    let (mut out, y) = plan(ctrl, &ModelError::EXACT, l, t, theta_1, eta_1, nu, gait, phase, terms)?;
     let limit = ctrl.torque_limit.unwrap_or(f64::INFINITY);
     for i in 0..s.torque.len() {
-        s.torque[i] = torque(s.b_column(i), y, limit);
+        let raw = dot(s.b_column(i), y);
+        out.saturated |= raw.abs() > limit;
+        s.torque[i] = raw.clamp(-limit, limit);
     }
     Ok(out)
 }
@@ -60,12 +66,14 @@ pub struct JointSums {
 }
 
 /// [`control`] (the same torques, bit for bit, in `s.torque`) fused with the joint loop of the
-/// right-hand side: B u and the input powers, in one pass. `phase` is
+/// right-hand side: B u and the input powers, in one pass, with the controller's model of the
+/// plant `model` (`terms` are the plant's). `phase` is
 /// `fastmath::sin_cos(gait.k * eta_1 + gait.psi)`, computed by the caller.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn control_with_sums<M: MulAdd>(
     ctrl: &ControllerParams,
+    model: &ModelError,
     l: f64,
     t: f64,
     theta_1: f64,
@@ -76,7 +84,7 @@ pub(crate) fn control_with_sums<M: MulAdd>(
     terms: &Terms,
     k: &mut Links<'_>,
 ) -> SimResult<(ControlOutput, JointSums)> {
-    let (out, y) = plan(ctrl, l, t, theta_1, eta_1, nu, gait, phase, terms)?;
+    let (mut out, y) = plan(ctrl, model, l, t, theta_1, eta_1, nu, gait, phase, terms)?;
     let limit = ctrl.torque_limit.unwrap_or(f64::INFINITY);
     let n = k.b.len();
     let (b, w) = (&k.b[..n], &k.w[..n]);
@@ -84,12 +92,15 @@ pub(crate) fn control_with_sums<M: MulAdd>(
     let yv = F2::from_array(y);
     let mut force = F2::splat(0.0);
     let (mut p_in, mut p_abs) = (0.0, 0.0);
+    let mut saturated = false;
     let mut b_i = F2::from_array(b[0]);
     for ((b_next, ww), u_out) in b[1..].iter().zip(w.windows(2)).zip(torques.iter_mut()) {
         let b_next = F2::from_array(*b_next);
         let col = b_i - b_next;
         let dot = col * yv;
-        let u = (dot.lo() + dot.hi()).clamp(-limit, limit);
+        let raw = dot.lo() + dot.hi();
+        saturated |= raw.abs() > limit;
+        let u = raw.clamp(-limit, limit);
         *u_out = u;
         force = M::mul_add2(col, F2::splat(u), force);
         let p = u * (ww[0] - ww[1]);
@@ -97,6 +108,7 @@ pub(crate) fn control_with_sums<M: MulAdd>(
         p_abs += p.abs();
         b_i = b_next;
     }
+    out.saturated = saturated;
     Ok((out, JointSums { force: force.to_array(), input_power: p_in, abs_power: p_abs }))
 }
 
@@ -112,10 +124,10 @@ fn check_singular_value(gram: Mat2, threshold: f64, t: f64) -> SimResult<()> {
     }
 }
 
-/// u_i = clamp(col_i . y), y = (B B^T)^-1 K.
+/// col_i . y, y = (B B^T)^-1 K: the torque u_i before the limit clips it.
 #[inline(always)]
-fn torque(col: Vec2, y: Vec2, limit: f64) -> f64 {
-    (col[0] * y[0] + col[1] * y[1]).clamp(-limit, limit)
+fn dot(col: Vec2, y: Vec2) -> f64 {
+    col[0] * y[0] + col[1] * y[1]
 }
 
 /// Everything but the torques: the controller's outputs and y = (B B^T)^-1 K.
@@ -123,6 +135,7 @@ fn torque(col: Vec2, y: Vec2, limit: f64) -> f64 {
 #[inline(always)]
 fn plan(
     ctrl: &ControllerParams,
+    model: &ModelError,
     l: f64,
     t: f64,
     theta_1: f64,
@@ -151,13 +164,24 @@ fn plan(
         check_singular_value(terms.gram, ctrl.min_singular_value, t)?;
     }
     let sigma_min = terms.sigma_min();
-    // K = M nudot_d + h + D nu (eq. 11, misprint 4), then u = B^T (B B^T)^-1 K.
+    // K = M nudot_d + h + D nu (eq. 11, misprint 4), then u = B^T (B B^T)^-1 K. The controller's
+    // model: M and h are linear in (m, J), D in (c_t, c_r), so its terms are the plant's scaled
+    // (term by term, so that scales of 1 give the exact model's K bit for bit).
     let mm = &terms.mass;
     let dd = &terms.damping;
+    let (sm, sf) = (model.mass_scale, model.friction_scale);
     let k = [
-        mm[0][0] * vdot_d + mm[0][1] * omegadot_d + terms.bias[0] + dd[0][0] * v + dd[0][1] * omega,
-        mm[1][0] * vdot_d + mm[1][1] * omegadot_d + terms.bias[1] + dd[1][0] * v + dd[1][1] * omega,
+        sm * (mm[0][0] * vdot_d)
+            + sm * (mm[0][1] * omegadot_d)
+            + sm * terms.bias[0]
+            + sf * (dd[0][0] * v)
+            + sf * (dd[0][1] * omega),
+        sm * (mm[1][0] * vdot_d)
+            + sm * (mm[1][1] * omegadot_d)
+            + sm * terms.bias[1]
+            + sf * (dd[1][0] * v)
+            + sf * (dd[1][1] * omega),
     ];
     let y = solve2(&terms.gram, k);
-    Ok((ControlOutput { nudot_desired, f1, f1_rate, f2, f2_rate, sigma_min }, y))
+    Ok((ControlOutput { nudot_desired, f1, f1_rate, f2, f2_rate, sigma_min, saturated: false }, y))
 }

@@ -13,7 +13,8 @@ use crate::bounds::Bounds;
 use crate::error::{check_count, check_range, SimError, SimResult};
 use crate::geometry::{clearance, nearest, Clearance, Obstacle, Scenario, Shape, Target};
 use crate::lanes;
-use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
+use crate::params::{ControllerParams, Gait, IntegrationParams, ModelError, RobotParams};
+use crate::scenarios::{Pcg64, RawDraws};
 use crate::sim::{Infeasible, Simulator};
 use crate::steady::SteadyGait;
 use crate::trace::{SeriesGait, SwitchRule};
@@ -70,6 +71,23 @@ const SLOT_FIELDS: [Field; SLOT_LEN] = [
     ("trace_dx_mid", -LATERAL, LATERAL, "m"),
     ("trace_dx_far", -LATERAL, LATERAL, "m"),
 ];
+
+/// The base entries that `observation_noise` perturbs (docs/model.md §3, "Model error"): the
+/// measured lengths (axis offsets, head x, clearance, wall gaps); sin and cos of the phase through
+/// an error of the head's arc length eta_1. The gait in force (w, L) is the controller's own
+/// setting and the pending flag a fact: both exact.
+const NOISY_BASE: [bool; BASE_LEN] = [true, true, false, false, true, true, true, true, true, true, false];
+/// The entries of a present slot that `observation_noise` perturbs: its lengths (relative
+/// position, size, where the trace passes it), not the flags (present, is_circle).
+const NOISY_SLOT: [bool; SLOT_LEN] = [false, true, true, true, true, true, false, true, true, true];
+
+/// The noise generator of an env that was never seeded (`Env::seed_noise`): numpy's
+/// `PCG64(SeedSequence(0, spawn_key=(NOISE_SPAWN_KEY,)))`, the stream that Python's envs derive
+/// from seed 0 (`snake_avoid.env.noise_state`).
+pub const DEFAULT_NOISE_STATE: (u128, u128) =
+    (0xd395_70aa_3857_ba54_2d5b_d1e1_8a45_c9e6, 0xcc05_9b14_fd05_a11b_714a_952b_e0f7_2f8d);
+/// The spawn key that sets the noise generator's stream apart from the scenarios' (b"noise").
+pub const NOISE_SPAWN_KEY: u64 = 0x6E_6F69_7365;
 
 fn field(i: usize) -> &'static Field {
     if i < BASE_LEN {
@@ -162,6 +180,14 @@ pub struct EnvConfig {
     /// How far ahead of the head an obstacle's near edge may lie to be shown, m; None: no limit
     /// (SnakeAvoid-v0). Default None; SnakeAvoid-v1 has 6 m.
     pub look_ahead: Option<f64>,
+    /// The controller's model of the plant (`controller_mass_scale`,
+    /// `controller_friction_scale`). Default exact.
+    pub model_error: ModelError,
+    /// Standard deviation of the zero-mean Gaussian noise on the observation's measured entries
+    /// (see `NOISY_BASE`, `NOISY_SLOT`), m, in [0, 1]: every length gets its own draw, the phase
+    /// k times an arc-length error; drawn anew at every reset and step from the env's noise
+    /// generator. Default 0 (no noise, no draws).
+    pub observation_noise: f64,
 }
 
 impl Default for EnvConfig {
@@ -182,6 +208,8 @@ impl Default for EnvConfig {
             terminate_on_contact: true,
             obstacle_slots: OBSTACLE_SLOTS,
             look_ahead: None,
+            model_error: ModelError::EXACT,
+            observation_noise: 0.0,
         }
     }
 }
@@ -193,6 +221,8 @@ impl EnvConfig {
     pub const OBSTACLE_SLOTS: [usize; 2] = [1, MAX_OBSTACLE_SLOTS];
     /// Allowed `look_ahead`, m.
     pub const LOOK_AHEAD: [f64; 2] = [0.0, 1e3];
+    /// Allowed `observation_noise`, m.
+    pub const OBSERVATION_NOISE: [f64; 2] = [0.0, 1.0];
 
     /// Length of the observation vector.
     pub fn obs_dim(&self) -> usize {
@@ -229,6 +259,9 @@ impl EnvConfig {
             check_range(name, v, 0.0, 1e6)?;
         }
         check_range("clearance_margin", w.clearance_margin, 0.0, CLEARANCE_HORIZON)?;
+        self.model_error.validate()?;
+        let [lo, hi] = Self::OBSERVATION_NOISE;
+        check_range("observation_noise", self.observation_noise, lo, hi)?;
         Ok(())
     }
 
@@ -249,7 +282,7 @@ impl EnvConfig {
     ///
     /// each widened by 1e-9 of itself for round-off. Finite for every valid config.
     pub fn reward_range(&self) -> [f64; 2] {
-        let b = Bounds::new(&self.robot, &self.ctrl);
+        let b = Bounds::with_model_error(&self.robot, &self.ctrl, &self.model_error);
         let (x, travel) = (Bounds::LATERAL, b.speed * self.step_duration());
         let w = &self.weights;
         let r = &self.robot;
@@ -304,6 +337,8 @@ pub struct StepInfo {
     pub is_success: bool,
     pub numerical_failure: bool,
     pub terminated: bool,
+    /// A joint torque was clipped to the torque limit in some RK4 step of this step.
+    pub torque_saturated: bool,
 }
 
 impl StepInfo {
@@ -343,6 +378,22 @@ pub struct EpisodeStats {
     pub success: bool,
     pub numerical_failure: bool,
     pub error: Option<SimError>,
+    /// RK4 steps integrated, and those in which a joint torque was clipped to the torque limit
+    /// (at any of their stages).
+    pub integration_steps: u64,
+    pub saturated_steps: u64,
+}
+
+impl EpisodeStats {
+    /// The fraction of the episode's RK4 steps in which a joint torque was at the torque limit
+    /// (0 before the first).
+    pub fn torque_saturation(&self) -> f64 {
+        if self.integration_steps == 0 {
+            0.0
+        } else {
+            self.saturated_steps as f64 / self.integration_steps as f64
+        }
+    }
 }
 
 /// The episode totals a step reports, read when the step ends (before any restart).
@@ -356,6 +407,8 @@ pub struct EpisodeTotals {
     pub min_clearance: f64,
     pub axis_offset: f64,
     pub extra_path: f64,
+    /// [`EpisodeStats::torque_saturation`].
+    pub torque_saturation: f64,
 }
 
 /// One environment: a scenario and the robot in it.
@@ -377,6 +430,11 @@ pub struct Env {
     done: bool,
     /// The observation's obstacles, updated at the end of every step and reset.
     upcoming: Upcoming,
+    /// The observation noise's generator (`Env::seed_noise`), continued across episodes.
+    noise_rng: Pcg64,
+    /// The noise of the current observation, drawn at every reset and step when
+    /// `observation_noise` > 0 (so that observing twice shows the same observation).
+    noise: [f64; MAX_OBS_DIM],
 }
 
 /// The obstacles of the observation's slots, and where the trace passes them. The trace's
@@ -424,6 +482,8 @@ impl Env {
             stats: EpisodeStats::default(),
             done: false,
             upcoming: Upcoming::default(),
+            noise_rng: Pcg64::from_numpy_state(DEFAULT_NOISE_STATE.0, DEFAULT_NOISE_STATE.1, false, 0),
+            noise: [0.0; MAX_OBS_DIM],
         };
         env.begin_episode();
         Ok(env)
@@ -471,6 +531,42 @@ impl Env {
         // The scenario may be new: its obstacles' indices say nothing of the last episode's.
         self.upcoming = Upcoming::default();
         self.update_upcoming();
+        self.draw_noise();
+    }
+
+    /// The observation noise's generator, as it stands.
+    pub fn noise_rng(&self) -> &Pcg64 {
+        &self.noise_rng
+    }
+
+    /// Draw the observation noise from `rng` from now on (the current observation keeps its
+    /// noise; the next reset or step draws from `rng`).
+    pub fn seed_noise(&mut self, rng: Pcg64) {
+        self.noise_rng = rng;
+    }
+
+    /// The next observation's noise: `observation_noise` times standard normal draws, one per
+    /// entry (used or not), by Marsaglia's polar method. Nothing is drawn without noise.
+    fn draw_noise(&mut self) {
+        let sigma = self.cfg.observation_noise;
+        if sigma == 0.0 {
+            return;
+        }
+        let rng = &mut self.noise_rng;
+        for pair in self.noise[..self.cfg.obs_dim()].chunks_mut(2) {
+            let (x, y, s) = loop {
+                let (x, y) = (2.0 * rng.next_double() - 1.0, 2.0 * rng.next_double() - 1.0);
+                let s = x * x + y * y;
+                if s < 1.0 && s > 0.0 {
+                    break (x, y, s);
+                }
+            };
+            let f = sigma * (-2.0 * s.ln() / s).sqrt();
+            pair[0] = f * x;
+            if let Some(second) = pair.get_mut(1) {
+                *second = f * y;
+            }
+        }
     }
 
     /// Bring `upcoming` up to date with the body at `self.points` and the trace: the first
@@ -560,6 +656,7 @@ impl Env {
             min_clearance: s.min_clearance,
             axis_offset: self.axis_offset(),
             extra_path: s.extra_path,
+            torque_saturation: s.torque_saturation(),
         }
     }
 
@@ -617,6 +714,7 @@ impl Env {
         self.last_clearance = self.measure(CLEARANCE_HORIZON);
         self.update_upcoming();
         self.score(start, &mut info);
+        self.draw_noise();
         Ok(info)
     }
 
@@ -650,6 +748,11 @@ impl Env {
             if let Err(e) = self.sim.step() {
                 self.fail(e, info);
                 break;
+            }
+            self.stats.integration_steps += 1;
+            if self.sim.saturated() {
+                self.stats.saturated_steps += 1;
+                info.torque_saturated = true;
             }
             let d_eta = self.sim.eta() - eta0;
             let offset = self.axis_offset().abs();
@@ -740,7 +843,10 @@ impl Env {
         let gait = sim.gait();
         let eta = sim.eta();
         let head = sim.head();
+        let sigma = self.cfg.observation_noise;
         let phase = gait.k * eta + gait.psi;
+        // An arc-length error of noise[0] m moves the phase by k times it.
+        let phase = if sigma > 0.0 { phase + gait.k * self.noise[0] } else { phase };
         o[0] = phase.sin();
         o[1] = phase.cos();
         o[2] = gait.w;
@@ -775,6 +881,16 @@ impl Env {
             o[base + 6] = matches!(ob.shape, Shape::Circle { .. }) as u8 as f64;
             o[base + 7..base + 10].copy_from_slice(trace_dx);
         }
+        if sigma > 0.0 {
+            let present = BASE_LEN + upcoming.count * SLOT_LEN;
+            let noisy = |i: usize| if i < BASE_LEN { NOISY_BASE[i] } else { NOISY_SLOT[(i - BASE_LEN) % SLOT_LEN] };
+            // (Entry 1's draw is unused: the phase's error is entry 0's, in both sin and cos.)
+            for (i, (value, noise)) in o[..present].iter_mut().zip(&self.noise).enumerate().skip(2) {
+                if noisy(i) {
+                    *value += noise;
+                }
+            }
+        }
         for (i, (value, out)) in o.iter().zip(out.iter_mut()).enumerate() {
             let (_, lo, hi, _) = *field(i);
             *out = if value.is_finite() { value.clamp(lo, hi) as f32 } else { 0.0 };
@@ -793,6 +909,7 @@ impl Env {
 /// the course line x = 0.
 fn start(steady: &SteadyGait, cfg: &EnvConfig, phase: f64) -> SimResult<Simulator> {
     let mut sim = Simulator::in_steady_gait(steady, cfg.ctrl, cfg.integ, phase, [0.0, 0.0])?;
+    sim.set_model_error(cfg.model_error)?;
     // The trace position's bound (docs/model.md §9), kept through the episodes' restarts.
     sim.set_lateral_bound(Bounds::LATERAL);
     center_on_course(&mut sim);

@@ -20,6 +20,8 @@ pub(crate) struct Rk4 {
     /// scratch, and the later stages, whose angles differ from the first's by milliradians, get
     /// theirs from them by the angle sum (`fastmath::sin_cos_near_into_and`).
     trig: [Vec<f64>; 2],
+    /// A joint torque was clipped to the torque limit at some stage of the last step.
+    pub(crate) saturated: bool,
 }
 
 /// `out = y + h k`, element by element.
@@ -52,6 +54,7 @@ impl Rk4 {
             k: std::array::from_fn(|_| vec![0.0; len]),
             stage: vec![0.0; len],
             trig: std::array::from_fn(|_| vec![0.0; links]),
+            saturated: false,
         }
     }
 
@@ -60,6 +63,7 @@ impl Rk4 {
         for buffer in self.k.iter_mut().chain([&mut self.stage]).chain(self.trig.iter_mut()) {
             buffer.fill(0.0);
         }
+        self.saturated = false;
     }
 
     /// One classical RK4 step of size h from (t, y) into `out`.
@@ -146,12 +150,13 @@ impl Rk4 {
         let (mut sin_b, mut cos_b) = (&mut sin_b[..n], &mut cos_b[..n]);
         let (theta0, arg0) = (&y[THETA..], phase_arg(gait, y));
         let mut phase0 = (0.0, 1.0);
+        let mut saturated = false;
         for (st, &c) in C.iter().enumerate() {
             let (done, rest) = ks.split_at_mut(st);
             let k_out = &mut *rest[0];
             if st == 0 {
                 phase0 = fastmath::sin_cos_into_and(theta0, arg0, links.sin, links.cos);
-                model.rhs_filled::<M>(t, y, gait, phase0, &mut links, k_out)?;
+                saturated |= model.rhs_filled::<M>(t, y, gait, phase0, &mut links, k_out)?.0.saturated;
                 // From now on the scratch keeps the first stage's sines and cosines and the
                 // stages write theirs to the other buffers.
                 std::mem::swap(&mut links.sin, &mut sin_b);
@@ -164,7 +169,7 @@ impl Rk4 {
                     Some(phase) => phase,
                     None => fastmath::sin_cos_into_and(theta, arg, links.sin, links.cos),
                 };
-                model.rhs_filled::<M>(t + c * h, stage, gait, phase, &mut links, k_out)?;
+                saturated |= model.rhs_filled::<M>(t + c * h, stage, gait, phase, &mut links, k_out)?.0.saturated;
             }
         }
         let [k1, k2, k3, k4] = ks;
@@ -175,6 +180,7 @@ impl Rk4 {
             *o = M::mul_add(h6, M::mul_add(2.0, k2 + k3, k1) + k4, y);
             finite &= o.is_finite();
         }
+        self.saturated = saturated;
         if finite {
             Ok(())
         } else {

@@ -38,7 +38,7 @@ pub mod trace;
 
 pub use bounds::Bounds;
 pub use error::{SimError, SimResult};
-pub use params::{ControllerParams, Gait, IntegrationParams, RobotParams};
+pub use params::{ControllerParams, Gait, IntegrationParams, ModelError, RobotParams};
 pub use sim::{Diagnostics, Infeasible, PendingSwitch, Simulator};
 pub use steady::{FollowScratch, SteadyGait};
 pub use trace::{Serpenoid, SwitchRule, Trace};

@@ -112,6 +112,43 @@ impl ControllerParams {
     }
 }
 
+/// The controller's model of the plant (docs/model.md §3, "Model error"): it computes the
+/// torques of paper eq. 11 with link masses and inertias `mass_scale` times the plant's and
+/// friction coefficients (c_t and c_r) `friction_scale` times the plant's, while the plant is
+/// integrated with the true ones. Both in [0.5, 2]; 1 (the default, [`ModelError::EXACT`]): the
+/// controller knows the plant exactly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ModelError {
+    /// The controller's m and J over the plant's, 1. Default 1.
+    pub mass_scale: f64,
+    /// The controller's c_t and c_r over the plant's, 1. Default 1.
+    pub friction_scale: f64,
+}
+
+impl Default for ModelError {
+    fn default() -> Self {
+        Self::EXACT
+    }
+}
+
+impl ModelError {
+    /// The controller knows the plant exactly.
+    pub const EXACT: Self = Self { mass_scale: 1.0, friction_scale: 1.0 };
+    /// Allowed `mass_scale` and `friction_scale`.
+    pub const SCALE_RANGE: [f64; 2] = [0.5, 2.0];
+
+    pub fn validate(&self) -> SimResult<()> {
+        let [lo, hi] = Self::SCALE_RANGE;
+        check_range("controller_mass_scale", self.mass_scale, lo, hi)?;
+        check_range("controller_friction_scale", self.friction_scale, lo, hi)
+    }
+
+    /// The largest factor by which the controller over-estimates any term of the plant, >= 1.
+    pub fn largest_scale(&self) -> f64 {
+        self.mass_scale.max(self.friction_scale).max(1.0)
+    }
+}
+
 /// Fixed-step integration.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IntegrationParams {

@@ -13,7 +13,7 @@ use crate::error::{check_range, SimError, SimResult};
 use crate::fastmath;
 use crate::integrator::Rk4;
 use crate::lanes::{MulAdd, Separate};
-use crate::params::{ControllerParams, Gait, IntegrationParams, RobotParams};
+use crate::params::{ControllerParams, Gait, IntegrationParams, ModelError, RobotParams};
 use crate::steady::{FollowScratch, SteadyGait};
 use crate::trace::{Serpenoid, SwitchRule, Trace};
 
@@ -34,8 +34,11 @@ pub const THETA: usize = 8;
 /// Robot and controller with the derived constants: the right-hand side of the ODE.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Model {
+    /// The plant: what is integrated.
     pub robot: RobotParams,
     pub ctrl: ControllerParams,
+    /// The controller's model of the plant (exact unless set: `Simulator::set_model_error`).
+    model_error: ModelError,
     inertia: f64,
     /// The divergence bounds every evaluation of the right-hand side checks (docs/model.md §9).
     bounds: Bounds,
@@ -45,7 +48,22 @@ impl Model {
     pub fn new(robot: RobotParams, ctrl: ControllerParams) -> SimResult<Self> {
         robot.validate()?;
         ctrl.validate()?;
-        Ok(Self { robot, ctrl, inertia: robot.inertia(), bounds: Bounds::new(&robot, &ctrl) })
+        let model_error = ModelError::EXACT;
+        Ok(Self { robot, ctrl, model_error, inertia: robot.inertia(), bounds: Bounds::new(&robot, &ctrl) })
+    }
+
+    /// The controller's model of the plant.
+    pub fn model_error(&self) -> &ModelError {
+        &self.model_error
+    }
+
+    /// Set the controller's model of the plant (valid), with the bounds that follow from it (the
+    /// lateral bound kept).
+    fn set_model_error(&mut self, model_error: ModelError) {
+        let lateral = self.bounds.lateral;
+        self.model_error = model_error;
+        self.bounds = Bounds::with_model_error(&self.robot, &self.ctrl, &model_error);
+        self.bounds.lateral = lateral;
     }
 
     pub fn inertia(&self) -> f64 {
@@ -109,7 +127,10 @@ impl Model {
         // Every stage's state and power within the divergence bounds: a step's changes of the
         // head's position, eta_1 and the joint work are then within h times them.
         self.bounds.check_motion(t, nu, kinetic_energy(&terms, nu))?;
-        let (out, sums) = control_with_sums::<M>(&self.ctrl, robot.l, t, y[THETA], y[ETA], nu, gait, phase, &terms, k)?;
+        // The plant's terms; the controller scales them to its own model of the plant.
+        let (ctrl, model) = (&self.ctrl, &self.model_error);
+        let (out, sums) =
+            control_with_sums::<M>(ctrl, model, robot.l, t, y[THETA], y[ETA], nu, gait, phase, &terms, k)?;
         self.bounds.check_power(t, sums.abs_power)?;
         let nudot = accelerations(&terms, nu, sums.force);
         for (d, &w) in dy[THETA..].iter_mut().zip(&*k.w) {
@@ -214,6 +235,8 @@ pub struct Simulator {
     rk: Rk4,
     /// For a restart's follow to the steady shape.
     follow: FollowScratch,
+    /// A joint torque was clipped to the torque limit at some RK4 stage of the last step.
+    saturated: bool,
 }
 
 /// Allowed gait phase at the head at the start of an episode, rad.
@@ -263,6 +286,7 @@ impl Simulator {
             scratch: Scratch::new(robot.n),
             rk: Rk4::new(len),
             follow: FollowScratch::new(robot.n),
+            saturated: false,
         };
         sim.restart(steady, ctrl, integ, phase, head)?;
         Ok(sim)
@@ -285,15 +309,19 @@ impl Simulator {
         check_phase(phase)?;
         check_range("head", head[0], -1e9, 1e9)?;
         check_range("head", head[1], -1e9, 1e9)?;
-        // The lateral bound is the simulator's own setting (see `set_lateral_bound`).
-        let lateral = self.model.bounds.lateral;
+        // The lateral bound and the model error are the simulator's own settings (see
+        // `set_lateral_bound`, `set_model_error`).
+        let (lateral, model_error) = (self.model.bounds.lateral, self.model.model_error);
         model.bounds.lateral = lateral;
+        model.set_model_error(model_error);
         if model.state_len() != self.state.len() {
             *self = Self::in_steady_gait(steady, ctrl, integ, phase, head)?;
             self.model.bounds.lateral = lateral;
+            self.model.set_model_error(model_error);
             return Ok(());
         }
         self.model = model;
+        self.saturated = false;
         self.dt = integ.dt;
         self.t = 0.0;
         self.trace.restart(steady.gait(), phase, head);
@@ -435,11 +463,26 @@ impl Simulator {
         bounds.check_lateral(t, "head x", y[X])
     }
 
+    /// The controller computes its torques with `model_error` (the plant stays as it is): kept
+    /// through restarts. Refused, with nothing changed, outside its ranges.
+    pub fn set_model_error(&mut self, model_error: ModelError) -> SimResult<()> {
+        model_error.validate()?;
+        self.model.set_model_error(model_error);
+        Ok(())
+    }
+
+    /// A joint torque was clipped to the torque limit at some RK4 stage of the last step (false
+    /// before the first step and after a failed one).
+    pub fn saturated(&self) -> bool {
+        self.saturated
+    }
+
     /// One integration step of dt. On error the state is unchanged.
     pub fn step(&mut self) -> SimResult<()> {
         let dt = self.dt;
         let gait = self.gait();
         self.mid_from_dense = false;
+        self.saturated = false;
         self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, dt, &mut self.next)?;
         match self.pending {
             Some(p) if self.next[ETA] >= p.eta => self.step_through_switch(p, dt),
@@ -448,6 +491,7 @@ impl Simulator {
                 std::mem::swap(&mut self.state, &mut self.next);
                 self.t += dt;
                 self.mid_from_dense = true;
+                self.saturated = self.rk.saturated;
                 Ok(())
             }
         }
@@ -464,6 +508,7 @@ impl Simulator {
             tau = (tau + (p.eta - eta) / v).clamp(0.0, h);
         }
         self.rk.step(&self.model, &gait, &mut self.scratch, self.t, &self.state, tau, &mut self.next)?;
+        let saturated_before = self.rk.saturated;
         if 2.0 * tau >= h {
             self.rk.dense_into(&self.state, tau, 0.5 * h / tau, &mut self.mid);
         }
@@ -487,6 +532,7 @@ impl Simulator {
                 std::mem::swap(&mut self.state, &mut self.next);
                 self.t = t0 + h;
                 self.pending = None;
+                self.saturated = saturated_before || self.rk.saturated;
                 Ok(())
             }
             Err(e) => {

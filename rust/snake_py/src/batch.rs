@@ -224,6 +224,20 @@ impl BatchEnv {
         Ok(())
     }
 
+    /// Env i draws its observation noise from this PCG64 state (as `set_source` takes it) from
+    /// its next reset or step on.
+    fn seed_noise(&mut self, i: usize, state: Pcg64State) -> PyResult<()> {
+        self.env(i)?;
+        let (s, inc, has_uint32, uinteger) = state;
+        self.batch.env_mut(i).seed_noise(Pcg64::from_numpy_state(s, inc, has_uint32, uinteger));
+        Ok(())
+    }
+
+    /// The PCG64 state of env i's observation noise generator (as `seed_noise` takes it).
+    fn noise_state(&self, i: usize) -> PyResult<Pcg64State> {
+        Ok(self.env(i)?.noise_rng().numpy_state())
+    }
+
     /// The PCG64 state of env i's source (as `set_source` takes it), or None without one.
     fn source_state(&self, i: usize) -> PyResult<Option<Pcg64State>> {
         self.env(i)?;

@@ -9,10 +9,11 @@ use snake_core::env::Env as CoreEnv;
 use snake_core::error::check_range;
 use snake_core::geometry::Target;
 use snake_core::render::render_rgb;
+use snake_core::scenarios::Pcg64;
 use snake_core::Gait;
 
 use crate::batch::BatchEnv;
-use crate::convert::{config_from, optional_real, points_array, real, scenario_from, ObstacleTuple};
+use crate::convert::{config_from, optional_real, points_array, real, scenario_from, ObstacleTuple, Pcg64State};
 use crate::errors::{invalid, to_py};
 use crate::info::{info_dict, stats_dict};
 use crate::simulator::bounds_dict;
@@ -81,6 +82,19 @@ impl Env {
                 (target, Some(link))
             }
         })
+    }
+
+    /// Draw the observation noise from this PCG64 state (numpy's `(state, inc, has_uint32,
+    /// uinteger)`) from the next reset or step on.
+    fn seed_noise(&mut self, state: Pcg64State) {
+        let (s, inc, has_uint32, uinteger) = state;
+        self.env.seed_noise(Pcg64::from_numpy_state(s, inc, has_uint32, uinteger));
+    }
+
+    /// The PCG64 state of the observation noise's generator (as `seed_noise` takes it).
+    #[getter]
+    fn noise_state(&self) -> Pcg64State {
+        self.env.noise_rng().numpy_state()
     }
 
     /// (r_min, r_max): every step's reward lies in this range (docs/model.md §9).

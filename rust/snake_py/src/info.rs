@@ -56,7 +56,7 @@ fn info_fields(i: &StepInfo) -> [f64; 10] {
 }
 
 /// The info's bool entries: their keys, and `info_flags` their values in the same order.
-const FLAG_KEYS: [&str; 8] = [
+const FLAG_KEYS: [&str; 9] = [
     "contact",
     "obstacle_contact",
     "wall_contact",
@@ -65,9 +65,10 @@ const FLAG_KEYS: [&str; 8] = [
     "is_success",
     "numerical_failure",
     "terminated",
+    "torque_saturated",
 ];
 
-fn info_flags(i: &StepInfo) -> [bool; 8] {
+fn info_flags(i: &StepInfo) -> [bool; 9] {
     [
         i.contact,
         i.obstacle_contact,
@@ -77,22 +78,23 @@ fn info_flags(i: &StepInfo) -> [bool; 8] {
         i.is_success,
         i.numerical_failure,
         i.terminated,
+        i.torque_saturated,
     ]
 }
 
 /// Episode totals that every step's info carries (besides `switches`): their keys, and
 /// `episode_totals` their values in the same order.
-const TOTAL_KEYS: [&str; 4] = ["energy", "episode_min_clearance", "axis_offset", "extra_path"];
+const TOTAL_KEYS: [&str; 5] = ["energy", "episode_min_clearance", "axis_offset", "extra_path", "torque_saturation"];
 
-fn episode_totals(t: &EpisodeTotals) -> [f64; 4] {
-    [t.energy, t.min_clearance, t.axis_offset, t.extra_path]
+fn episode_totals(t: &EpisodeTotals) -> [f64; 5] {
+    [t.energy, t.min_clearance, t.axis_offset, t.extra_path, t.torque_saturation]
 }
 
 /// The info keys as Python strings, made once (a step's info dicts then make no strings).
 struct InfoKeys {
     fields: [Py<PyString>; 10],
-    flags: [Py<PyString>; 8],
-    totals: [Py<PyString>; 4],
+    flags: [Py<PyString>; 9],
+    totals: [Py<PyString>; 5],
     /// Every info key, in the info's order, to None: a step's info starts as a copy, so that it
     /// never grows (a dict grows at its 6th, 11th and 22nd entry).
     template: Py<PyDict>,
@@ -120,7 +122,7 @@ fn info_keys(py: Python<'_>) -> &InfoKeys {
         }
         Ok::<_, PyErr>(InfoKeys { fields, flags, totals, template: template.unbind() })
     })
-    .expect("a dict of 24 strings")
+    .expect("a dict of 26 strings")
 }
 
 /// A batch step's info: a dict of arrays (one entry per env) with the keys of `info_dict`.
@@ -199,5 +201,8 @@ pub(crate) fn stats_dict<'py>(py: Python<'py>, env: &CoreEnv) -> PyResult<Bound<
     d.set_item("error", s.error.as_ref().map(|e| e.to_string()))?;
     d.set_item("time", env.sim().time())?;
     d.set_item("axis_offset", env.axis_offset())?;
+    d.set_item("integration_steps", s.integration_steps)?;
+    d.set_item("saturated_steps", s.saturated_steps)?;
+    d.set_item("torque_saturation", s.torque_saturation())?;
     Ok(d)
 }
