@@ -20,6 +20,7 @@ __all__ = [
     "InfeasibleSwitchError",
     "InvalidParameterError",
     "InvalidParameterTypeError",
+    "MODEL_ERROR",
     "NumericalError",
     "Simulator",
     "register_envs",
@@ -34,6 +35,19 @@ except _metadata.PackageNotFoundError:  # pragma: no cover - a source tree never
 #: The arguments SnakeAvoid-v1 is registered with: six obstacle slots, shown from 6 m ahead of
 #: the head, and the dense scenes by default (v0: three slots, no look-ahead limit, `mixed`).
 V1_KWARGS = {"scenario_family": "dense", "obstacle_slots": 6, "look_ahead": 6.0}
+
+#: The env arguments of issue 20's model-error condition (docs/model.md §3, "Model error"): the
+#: controller believes the links twice as heavy and the friction half of the plant's, sees every
+#: measured length of its observation with 5 cm of Gaussian noise, and each joint torque is
+#: limited to 5 N m (the default is 10). `gym.make("SnakeAvoid-v1", **MODEL_ERROR)`, or
+#: `python -m snake_avoid.evaluation --env controller_mass_scale=2 controller_friction_scale=0.5
+#: observation_noise=0.05 torque_limit=5`.
+MODEL_ERROR = {
+    "controller_mass_scale": 2.0,
+    "controller_friction_scale": 0.5,
+    "observation_noise": 0.05,
+    "torque_limit": 5.0,
+}
 
 
 def register_envs() -> None:

@@ -54,6 +54,19 @@ def core_config(kwargs: dict[str, Any]) -> dict[str, Any]:
     return {**CORE_DEFAULTS, **kwargs}
 
 
+#: The spawn key that sets the observation noise's generator apart from the scenarios' (b"noise").
+NOISE_SPAWN_KEY = int.from_bytes(b"noise", "big")
+
+
+def noise_state(entropy: int) -> tuple[int, int, bool, int]:
+    """The PCG64 state (as `_core.Env.seed_noise` takes it) of the observation noise of an env
+    seeded with `entropy` (the reset seed, or the entropy Gymnasium drew for an unseeded
+    generator): numpy's `PCG64(SeedSequence(entropy, spawn_key=(NOISE_SPAWN_KEY,)))`, a child
+    stream of the seed's, independent of the scenarios' (which it leaves untouched)."""
+    state = np.random.PCG64(np.random.SeedSequence(entropy, spawn_key=(NOISE_SPAWN_KEY,))).state
+    return state["state"]["state"], state["state"]["inc"], bool(state["has_uint32"]), state["uinteger"]
+
+
 def body_length(config: dict[str, Any]) -> float:
     """The robot's length in metres (n links of length 2 l)."""
     return 2.0 * float(config["l"]) * int(config["n"])
@@ -373,6 +386,8 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         self.observation_space = observation_space(self._observation_fields)
         self.action_space = action_space()
         self._core = _core.Env(self._config, *first.core())
+        #: The noise generator's state where the episode's reset drew (for pickling).
+        self._noise_start = self._core.noise_state
         self.scenario: Scenario = first
         self._actions: list[tuple[float, float, float]] = []
         self._window: Any = None
@@ -412,7 +427,10 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
         options = check_options(options, RESET_OPTION_KEYS)
         pinned = Scenario.from_dict(options["scenario"]) if "scenario" in options else None
         super().reset(seed=seed)
+        if seed is not None:
+            self._core.seed_noise(noise_state(seed))
         scenario = pinned if pinned is not None else sample(self.scenario_family, self.np_random, self.scenario_kwargs)
+        self._noise_start = self._core.noise_state
         obs = self._core.reset(*scenario.core())
         self.scenario = scenario
         self._actions = []
@@ -484,12 +502,15 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
             "scenario": self.scenario.to_dict(),
             "actions": list(self._actions),
             "rng_state": self.np_random.bit_generator.state,
+            "noise_state": self._noise_start,
         }
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__init__(  # type: ignore[misc]
             state["scenario_family"], state["render_mode"], state.get("scenario_kwargs"), **state["kwargs"]
         )
+        if "noise_state" in state:
+            self._core.seed_noise(state["noise_state"])
         self.reset(options={"scenario": state["scenario"]})
         self.np_random.bit_generator.state = state["rng_state"]
         for a in state["actions"]:

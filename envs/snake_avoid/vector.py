@@ -30,6 +30,7 @@ from snake_avoid.env import (
     check_options,
     check_seed,
     core_config,
+    noise_state,
     observation_fields,
     observation_space,
     render_kwargs,
@@ -281,8 +282,11 @@ class SnakeAvoidVectorEnv(VectorEnv):
         first = not hasattr(self, "_seeded")
         for i, s in enumerate(seeds):
             if first or (mask[i] and s is not None):
-                state = pcg64_state(seeding.np_random(s)[0])
-                self._core.set_source(i, self.families[i], state, self.scenario_kwargs)
+                # The observation noise's generator is a child of the same seed, as the single
+                # env's (an unseeded one: of the entropy drawn for it).
+                rng, entropy = seeding.np_random(s)
+                self._core.set_source(i, self.families[i], pcg64_state(rng), self.scenario_kwargs)
+                self._core.seed_noise(i, noise_state(entropy))
         self._seeded = True
         obs, _, _, _ = self._core.step(self._zeros, resets, self._no_active)
         assert obs is not None  # observe=True: every row observed
