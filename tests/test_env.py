@@ -203,7 +203,7 @@ def test_core_defaults_come_from_the_rust_config() -> None:
     assert CORE_DEFAULTS["dt"] == 0.05 and CORE_DEFAULTS["nominal_w"] == math.pi / 4
     assert CORE_DEFAULTS["torque_limit"] == 10.0 and CORE_DEFAULTS["terminate_on_contact"] is True
     assert CORE_DEFAULTS["reward_clearance_weight"] == 0.0 and CORE_DEFAULTS["clearance_margin"] == 0.3
-    assert len(CORE_DEFAULTS) == 34 and CORE_DEFAULTS["obstacle_slots"] == 3 and CORE_DEFAULTS["look_ahead"] is None
+    assert len(CORE_DEFAULTS) == 37 and CORE_DEFAULTS["obstacle_slots"] == 3 and CORE_DEFAULTS["look_ahead"] is None
     for key in CORE_DEFAULTS:  # every key is accepted on its own
         snake_avoid._core.Env({key: CORE_DEFAULTS[key]}, *scenario)
 
@@ -873,3 +873,125 @@ def test_the_docstring_tables_are_the_cores_values() -> None:
     assert rows[0][3] == f"[{CORE_DEFAULTS['w_min']}, {CORE_DEFAULTS['w_max']}]"
     assert rows[1][3] == f"[{CORE_DEFAULTS['L_min']}, {CORE_DEFAULTS['L_max']}]"
     assert f"{gym.spec('SnakeAvoid-v1').max_episode_steps} steps" in doc
+
+
+# ----------------------------------------------------------------------------- model error
+
+
+def test_the_model_error_table_is_the_cores() -> None:
+    """The docstring's model-error table gives the core's defaults and ranges: each end is
+    accepted, a value beyond it refused naming the argument and that range."""
+    from snake_avoid.env import CORE_DEFAULTS
+
+    rows = docstring_table(SnakeAvoidEnv.__doc__ or "", "Arguments")
+    assert [r[0] for r in rows] == [
+        "controller_mass_scale",
+        "controller_friction_scale",
+        "observation_noise",
+        "torque_limit",
+    ]
+    for name, _, default, allowed, _ in rows:
+        assert float(default) == CORE_DEFAULTS[name], name
+        interval = allowed.split(" or ")[0]
+        lo, hi = (float(x) for x in interval.strip("[]()").split(","))
+        inside = [hi] + ([lo] if interval.startswith("[") else [])
+        for value in inside:
+            _core.Env({name: value}, *Scenario.from_dict(PASS_SCENARIO).core())
+        for value in [lo - 0.25 * (hi - lo) if lo > 0 else -0.5, hi * 1.5, math.nan]:
+            with pytest.raises(InvalidParameterError, match=rf"invalid {name} = .*: allowed \{interval[0]}"):
+                gym.make("SnakeAvoid-v1", **{name: value})
+    assert snake_avoid.MODEL_ERROR.keys() == {r[0] for r in rows}
+    gym.make("SnakeAvoid-v1", **snake_avoid.MODEL_ERROR)
+
+
+def test_defaults_are_the_exact_model_bit_for_bit(make_env: Callable[..., gym.Env]) -> None:
+    """Scales of 1 and no noise, given explicitly, are the defaults: the same run, bit for bit."""
+    exact = {"controller_mass_scale": 1.0, "controller_friction_scale": 1.0, "observation_noise": 0.0}
+    actions = random_actions(31, 60)
+    assert_identical(env_rollout(make_env(), 4, actions), env_rollout(make_env(**exact), 4, actions))
+
+
+def test_a_mistaken_controller_changes_the_motion(make_env: Callable[..., gym.Env], pass_scenario: dict) -> None:
+    """Masses and frictions now matter: with the model off, the plant's mass moves the robot."""
+    heads = []
+    wrong = {"controller_mass_scale": 2.0, "controller_friction_scale": 0.5}
+    for kwargs in ({}, {"m": 2.0, "c_t": 0.05}, wrong, {**wrong, "m": 2.0, "c_t": 0.05}):
+        env = make_env(**kwargs)
+        run_nominal(env, pass_scenario, max_steps=12)
+        heads.append(np.array(env.unwrapped.core.head))
+    exact, other_plant, mistaken, mistaken_other_plant = heads
+    # The exact controller makes the plant's mass and friction irrelevant (to round-off); the
+    # mistaken one lags by centimetres, by another amount on another plant.
+    assert np.abs(exact - other_plant).max() < 1e-9
+    assert np.abs(exact - mistaken).max() > 1e-2 and np.abs(mistaken_other_plant - mistaken).max() > 1e-3, heads
+
+
+def test_observation_noise_is_seeded_reproducible_and_leaves_the_dynamics(make_env: Callable[..., gym.Env]) -> None:
+    """Noise changes only what the agent sees: a noisy env moves as a clean one (same rewards and
+    infos) with observations a few centimetres off; the same seed gives the same noise bit for
+    bit, also in another process; another seed other noise; the scenarios drawn are the same."""
+    from snake_avoid.env import noise_state
+
+    assert make_env().unwrapped.core.noise_state == noise_state(0)  # a noise-free env draws nothing
+    actions = random_actions(7, 90)
+    clean = env_rollout(make_env(), 3, actions)
+    noisy = env_rollout(make_env(observation_noise=0.05), 3, actions)
+    again = env_rollout(make_env(observation_noise=0.05), 3, actions)
+    other = env_rollout(make_env(observation_noise=0.05), 4, actions)
+    assert_identical(noisy, again)
+    resets = 0
+    for c, n in zip(clean, noisy, strict=True):
+        assert {k: v for k, v in c.items() if k != "obs"} == {k: v for k, v in n.items() if k != "obs"}
+        diff = np.abs(n["obs"] - c["obs"])
+        assert 0 < diff.max() < 0.5 and np.all(diff[[2, 3, 10]] == 0)  # w, L, switch_pending exact
+        resets += c["reset"]
+    assert resets >= 2
+    assert not any(np.array_equal(a["obs"], b["obs"]) for a, b in zip(noisy[1:], other[1:]))
+    here = episode_digest(3, 60, observation_noise=0.05)
+    child = run_python("import helpers; print(helpers.episode_digest(3, 60, observation_noise=0.05))")
+    assert here == child and here != episode_digest(3, 60)
+
+
+def test_a_refused_reset_leaves_the_noise_generator(make_env: Callable[..., gym.Env]) -> None:
+    env = make_env(observation_noise=0.1)
+    env.reset(seed=2)
+    core = env.unwrapped.core
+    before = core.noise_state
+    for bad in ({"seed": -1}, {"seed": 3, "options": {"bogus": 1}}, {"seed": 3, "options": {"scenario": {"x": 1}}}):
+        with pytest.raises(InvalidParameterError):
+            env.reset(**bad)
+        assert core.noise_state == before
+    for name, value in (("observation_noise", 2.0), ("controller_friction_scale", 0.1)):
+        with pytest.raises(InvalidParameterError, match=name):
+            make_env(**{name: value})
+
+
+def test_pickle_mid_episode_continues_with_the_same_noise(make_env: Callable[..., gym.Env]) -> None:
+    env = make_env(**snake_avoid.MODEL_ERROR)
+    actions = random_actions(13, 40)
+    env.reset(seed=6)
+    for a in actions[:5]:
+        env.step(a)
+    clone = pickle.loads(pickle.dumps(env))
+    for a in actions[5:]:
+        x, y = env.step(a), clone.step(a)
+        assert_identical(list(x), list(y))
+        if x[2] or x[3]:
+            assert_identical(list(env.reset()), list(clone.reset()))
+
+
+def test_torque_saturation_reaches_the_info_and_the_stats(make_env: Callable[..., gym.Env]) -> None:
+    """A tight torque limit clips: the step's flag, the episode's fraction in the info and in
+    the stats (saturated over integrated RK4 steps); the default limit of 10 N m does not clip
+    the nominal gait."""
+    for kwargs, clips in (({"torque_limit": 1.0, "controller_mass_scale": 2.0}, True), ({}, False)):
+        env = make_env(**kwargs)
+        env.reset(seed=1)
+        flagged = 0
+        for a in random_actions(2, 8):
+            *_, info = env.step(a)
+            flagged += info["torque_saturated"]
+        s = env.unwrapped.core.stats()
+        assert s["integration_steps"] == 8 * 10 or info["terminated"]
+        assert info["torque_saturation"] == s["torque_saturation"] == s["saturated_steps"] / s["integration_steps"]
+        assert (flagged > 0) == clips and (0 < s["torque_saturation"] < 1) == clips, s

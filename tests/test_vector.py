@@ -12,7 +12,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 from helpers import ENDLESS_SCENARIO, assert_identical, env_rollout, random_actions
 
-from snake_avoid import OBS_DIM, InvalidParameterError, _core
+from snake_avoid import MODEL_ERROR, OBS_DIM, InvalidParameterError, _core
 from snake_avoid.vector import SnakeAvoidVectorEnv
 
 
@@ -83,8 +83,13 @@ def test_make_vec_returns_native_vector_env(make_vec: Callable[..., Any]) -> Non
 
 @pytest.mark.parametrize(
     ("num_envs", "seed", "steps", "kwargs"),
-    [(3, 11, 120, {}), (4, 5, 70, {"max_episode_steps": 15}), (2, 0, 60, {"scenario_family": "corridor", "n": 8})],
-    ids=["default", "short-limit", "corridor-n8"],
+    [
+        (3, 11, 120, {}),
+        (4, 5, 70, {"max_episode_steps": 15}),
+        (2, 0, 60, {"scenario_family": "corridor", "n": 8}),
+        (3, 11, 120, dict(MODEL_ERROR)),
+    ],
+    ids=["default", "short-limit", "corridor-n8", "model-error"],
 )
 def test_vector_equals_single_envs_next_step(
     make_vec: Callable[..., Any], num_envs: int, seed: int, steps: int, kwargs: dict
@@ -100,14 +105,18 @@ def test_vector_equals_single_envs_next_step(
         assert counts["truncated"] >= 1, counts
 
 
-def test_vector_equals_single_envs_same_step(make_vec: Callable[..., Any]) -> None:
+@pytest.mark.parametrize("kwargs", [{}, dict(MODEL_ERROR)], ids=["default", "model-error"])
+def test_vector_equals_single_envs_same_step(make_vec: Callable[..., Any], kwargs: dict[str, Any]) -> None:
+    """Also with observation noise: sub-env i draws what a single env seeded seed + i draws."""
     num_envs, seed = 3, 21
     actions = random_actions(9, 80, (num_envs, 3))
-    venv = make_vec(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=20)
+    venv = make_vec(num_envs, autoreset_mode=AutoresetMode.SAME_STEP, max_episode_steps=20, **kwargs)
     assert venv.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     steps = vector_rollout(venv, seed, actions)
     counts = assert_matches_singles(
-        steps, single_rollouts(num_envs, seed, actions, same_step=True, max_episode_steps=20), same_step=True
+        steps,
+        single_rollouts(num_envs, seed, actions, same_step=True, max_episode_steps=20, **kwargs),
+        same_step=True,
     )
     assert counts["terminated"] + counts["truncated"] >= num_envs and counts["autoreset"] == 0, counts
     # final_obs appears exactly in the steps where some sub-env ended.
@@ -561,3 +570,28 @@ def test_sb3_adapter_counts_as_monitor_wrapped_and_evaluate_policy_does_not_warn
         warnings.simplefilter("error")  # evaluate_policy warns when it finds no Monitor
         rewards, lengths = evaluate_policy(model, venv, n_eval_episodes=4, return_episode_rewards=True)
     assert len(rewards) == 4 and all(1 <= n <= 20 for n in lengths)
+
+
+def test_noise_generators_follow_the_seeds() -> None:
+    """Each sub-env's noise generator is its seed's child (`noise_state`), set at the first reset
+    and by every seeded reset; an unseeded reset after it continues the stream, a masked-off
+    sub-env keeps its own; bad seeds are refused with nothing changed."""
+    from snake_avoid.env import noise_state
+
+    venv = SnakeAvoidVectorEnv(3, observation_noise=0.05, num_threads=1)
+    core = venv._core
+    venv.reset(seed=40)
+    after_first = [core.noise_state(i) for i in range(3)]
+    for i in range(3):  # seeded, then one draw for the reset's observation: as a single env
+        assert after_first[i] != noise_state(40 + i)
+        single = gym.make("SnakeAvoid-v0", observation_noise=0.05).unwrapped
+        single.reset(seed=40 + i)
+        assert single.core.noise_state == after_first[i]
+    venv.step(np.zeros((3, 3)))
+    moved = [core.noise_state(i) for i in range(3)]
+    assert all(m != a for m, a in zip(moved, after_first, strict=True))
+    with pytest.raises(InvalidParameterError):
+        venv.reset(seed=-3)
+    assert [core.noise_state(i) for i in range(3)] == moved
+    venv.reset(seed=[None, 40, None], options={"reset_mask": np.array([False, True, False])})
+    assert [core.noise_state(i) for i in range(3)] == [moved[0], after_first[0], moved[2]]

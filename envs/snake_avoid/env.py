@@ -342,11 +342,30 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     `min_singular_value`; `dt` (s, RK4 step); `decision_steps` (RK4 steps per env step);
     `nominal_w` (rad), `nominal_L` (m); action ranges `w_min`, `w_max`, `L_min`, `L_max`; reward
     weights `reward_*_weight`; `terminate_on_contact`; the observation's `obstacle_slots` and
-    `look_ahead` (m, or None). Bad values raise `InvalidParameterError` (a `ValueError`) naming
-    the argument and its range. The frames' `render_view` ("follow": the camera follows the
+    `look_ahead` (m, or None); model error (below). Bad values raise `InvalidParameterError` (a
+    `ValueError`) naming the argument and its range, and change nothing. The frames' `render_view` ("follow": the camera follows the
     body, tail at the bottom, over a body length of course ahead; "scenario": the whole course;
     or a frame height in metres) and `render_size` ((width, height) px, default (480, 480));
     `env.unwrapped.frame(view, size)` draws one in any render mode.
+
+    Model error (docs/model.md §3; the defaults leave the env as it was, bit for bit;
+    `snake_avoid.MODEL_ERROR` is issue 20's condition: 2, 0.5, 0.05, 5):
+
+    | Argument | Meaning | Default | Allowed | Unit |
+    |----------|---------|---------|---------|------|
+    | controller_mass_scale | the controller's link masses and inertias over the plant's | 1.0 | [0.5, 2] | 1 |
+    | controller_friction_scale | the controller's c_t and c_r over the plant's | 1.0 | [0.5, 2] | 1 |
+    | observation_noise | std of the Gaussian noise on each measured length of the observation | 0.0 | [0, 1] | m |
+    | torque_limit | each joint torque clipped to +-this (None: no limit) | 10.0 | (0, 1e9] or None | N m |
+
+    The controller computes its torques with its own masses and frictions; the plant moves with
+    the true ones. The noise falls on the axis offsets, head x, clearance, wall gaps and each
+    present slot's position, size and trace entries (the phase: k x an arc-length error; w, L,
+    the flags and empty slots exact), drawn anew at every reset and step from the env's own
+    generator, a child of the reset seed (`noise_state`; never seeded: seed 0's), so the same
+    seed gives the same noise, also in the vector env. `info["torque_saturated"]`: some RK4
+    step of this step clipped a torque; `info["torque_saturation"]` and
+    `core.stats()["torque_saturation"]`: the fraction of the episode's RK4 steps that did.
 
     ## Version History
     - v1: six obstacle slots shown from 6 m ahead (71 entries), the dense scenes by default (1-8

@@ -975,6 +975,121 @@ mod tests {
         assert_eq!(v1[70].0, "obstacle6_trace_dx_far");
     }
 
+    /// Observation noise perturbs only the observation: an env with noise moves exactly as one
+    /// without (same actions, same states, same rewards), and their observations differ by
+    /// zero-mean Gaussian draws of the configured standard deviation on the measured lengths
+    /// only (flags, the gait in force and empty slots exact); the phase by k times an arc-length
+    /// error. Two envs seeded alike draw the same noise, bit for bit, another seed other noise.
+    #[test]
+    fn observation_noise_perturbs_only_the_measured_entries() {
+        let sigma = 0.05;
+        let clean_cfg =
+            EnvConfig { obstacle_slots: 6, look_ahead: Some(6.0), terminate_on_contact: false, ..EnvConfig::default() };
+        let noisy_cfg = EnvConfig { observation_noise: sigma, ..clean_cfg };
+        let obstacles = (0..4)
+            .map(|i| Obstacle {
+                center: [if i % 2 == 0 { 1.5 } else { -1.5 }, 5.0 + 4.0 * i as f64],
+                shape: Shape::Circle { radius: 0.3 },
+            })
+            .collect::<Vec<_>>();
+        let scenario = Scenario::new(Some(4.0), obstacles).unwrap();
+        let mut clean = Env::new(clean_cfg, scenario.clone(), 0.3).unwrap();
+        let mut noisy = Env::new(noisy_cfg, scenario.clone(), 0.3).unwrap();
+        let mut twin = noisy.clone();
+        let rng = |seed: u128| Pcg64::from_numpy_state(seed, 0x2b, false, 0);
+        noisy.seed_noise(rng(7));
+        twin.seed_noise(rng(7));
+        let mut other = noisy.clone();
+        other.seed_noise(rng(8));
+        for env in [&mut noisy, &mut twin, &mut other] {
+            env.reset(None, 0.3).unwrap();
+        }
+        let dim = clean_cfg.obs_dim();
+        let (mut a, mut b, mut c, mut d) = (vec![0f32; dim], vec![0f32; dim], vec![0f32; dim], vec![0f32; dim]);
+        let (mut diffs, mut phase_errors, mut differs_from_other) = (Vec::new(), Vec::new(), 0);
+        for k in 0..120 {
+            let action = if k % 6 == 1 { [0.3, -0.2, 0.5] } else { [0.0, 0.0, -1.0] };
+            let (x, y) = (clean.step(action).unwrap(), noisy.step(action).unwrap());
+            twin.step(action).unwrap();
+            other.step(action).unwrap();
+            assert_eq!(format!("{x:?}"), format!("{y:?}"), "step {k}: the noise changes no dynamics");
+            clean.observe(&mut a);
+            noisy.observe(&mut b);
+            twin.observe(&mut c);
+            other.observe(&mut d);
+            assert_eq!(
+                b.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                c.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+            );
+            differs_from_other += usize::from(b != d);
+            let mut again = vec![0f32; dim];
+            noisy.observe(&mut again);
+            assert_eq!(again, b, "observing twice shows the same observation");
+            let present = BASE_LEN + noisy.upcoming.count * SLOT_LEN;
+            for i in 0..dim {
+                let (lo, hi) = (field(i).1 as f32, field(i).2 as f32);
+                let measured =
+                    if i < BASE_LEN { NOISY_BASE[i] } else { i < present && NOISY_SLOT[(i - BASE_LEN) % SLOT_LEN] };
+                if i < 2 {
+                    continue;
+                } else if !measured {
+                    assert_eq!(a[i], b[i], "step {k}: entry {i} ({}) is exact", field(i).0);
+                } else if a[i] > lo + 0.5 && a[i] < hi - 0.5 {
+                    diffs.push(f64::from(b[i] - a[i]));
+                }
+            }
+            // The phase's error, recovered from sin and cos, over k (an arc-length error in m).
+            let k_gait = noisy.sim.gait().k;
+            let err = (f64::from(b[0]).atan2(f64::from(b[1])) - f64::from(a[0]).atan2(f64::from(a[1]))).sin().asin();
+            phase_errors.push(err / k_gait);
+        }
+        assert!(differs_from_other == 120, "another seed, other noise");
+        for (what, xs) in [("lengths", &diffs), ("phase", &phase_errors)] {
+            let n = xs.len() as f64;
+            let mean = xs.iter().sum::<f64>() / n;
+            let std = (xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / n).sqrt();
+            eprintln!("{what}: {n} draws, mean {mean:.2e}, std {std:.4} (sigma {sigma})");
+            assert!(n >= 100.0 && mean.abs() < 4.0 * sigma / n.sqrt(), "{what}: mean {mean}");
+            assert!((std / sigma - 1.0).abs() < 0.15, "{what}: std {std}");
+        }
+        // A noise-free env draws nothing: its generator stays where it was.
+        assert_eq!(clean.noise_rng(), &Pcg64::from_numpy_state(DEFAULT_NOISE_STATE.0, DEFAULT_NOISE_STATE.1, false, 0));
+    }
+
+    /// The episode's torque-saturation counters: every RK4 step counted, those with a clipped
+    /// torque among them (the step's flag set when any of its RK4 steps clipped), zero without
+    /// clipping, and zeroed by a reset.
+    #[test]
+    fn torque_saturation_is_counted_per_rk4_step() {
+        let scenario =
+            Scenario::new(None, vec![Obstacle { center: [0.0, 40.0], shape: Shape::Circle { radius: 0.3 } }]).unwrap();
+        let tight = EnvConfig {
+            ctrl: ControllerParams { torque_limit: Some(1.0), ..EnvConfig::default().ctrl },
+            model_error: ModelError { mass_scale: 2.0, friction_scale: 0.5 },
+            ..EnvConfig::default()
+        };
+        let loose = EnvConfig { ctrl: ControllerParams { torque_limit: None, ..tight.ctrl }, ..tight };
+        for (cfg, clips) in [(tight, true), (loose, false)] {
+            let mut env = Env::new(cfg, scenario.clone(), 0.0).unwrap();
+            let mut flagged = 0;
+            for k in 0..12 {
+                let action = if k % 4 == 1 { [0.8, -0.8, 0.3] } else { [0.0, 0.0, -1.0] };
+                let info = env.step(action).unwrap();
+                flagged += u64::from(info.torque_saturated);
+                assert!(!info.terminated);
+            }
+            let s = env.stats();
+            assert_eq!(s.integration_steps, 12 * u64::from(cfg.decision_steps));
+            assert!(s.saturated_steps <= s.integration_steps && flagged <= s.saturated_steps);
+            assert_eq!((s.saturated_steps > 0, flagged > 0), (clips, clips), "{s:?}");
+            let fraction = env.totals().torque_saturation;
+            assert_eq!(fraction, s.saturated_steps as f64 / s.integration_steps as f64);
+            assert!(!clips || (fraction > 0.0 && fraction < 1.0), "{fraction}");
+            env.reset(None, 0.0).unwrap();
+            assert_eq!((env.stats().integration_steps, env.totals().torque_saturation), (0, 0.0));
+        }
+    }
+
     /// `nearest_contact` names the obstacle or wall nearest to the body and the link nearest to it.
     #[test]
     fn nearest_contact_names_the_obstacle_and_link() {
