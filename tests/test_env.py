@@ -946,7 +946,7 @@ def test_observation_noise_is_seeded_reproducible_and_leaves_the_dynamics(make_e
         assert 0 < diff.max() < 0.5 and np.all(diff[[2, 3, 10]] == 0)  # w, L, switch_pending exact
         resets += c["reset"]
     assert resets >= 2
-    assert not any(np.array_equal(a["obs"], b["obs"]) for a, b in zip(noisy[1:], other[1:]))
+    assert not any(np.array_equal(a["obs"], b["obs"]) for a, b in zip(noisy[1:], other[1:], strict=True))
     here = episode_digest(3, 60, observation_noise=0.05)
     child = run_python("import helpers; print(helpers.episode_digest(3, 60, observation_noise=0.05))")
     assert here == child and here != episode_digest(3, 60)

@@ -343,10 +343,11 @@ class SnakeAvoidEnv(gym.Env[np.ndarray, np.ndarray]):
     `nominal_w` (rad), `nominal_L` (m); action ranges `w_min`, `w_max`, `L_min`, `L_max`; reward
     weights `reward_*_weight`; `terminate_on_contact`; the observation's `obstacle_slots` and
     `look_ahead` (m, or None); model error (below). Bad values raise `InvalidParameterError` (a
-    `ValueError`) naming the argument and its range, and change nothing. The frames' `render_view` ("follow": the camera follows the
-    body, tail at the bottom, over a body length of course ahead; "scenario": the whole course;
-    or a frame height in metres) and `render_size` ((width, height) px, default (480, 480));
-    `env.unwrapped.frame(view, size)` draws one in any render mode.
+    `ValueError`) naming the argument and its range, and change nothing. The frames'
+    `render_view` ("follow": the camera follows the body, tail at the bottom, over a body length
+    of course ahead; "scenario": the whole course; or a frame height in metres) and
+    `render_size` ((width, height) px, default (480, 480)); `env.unwrapped.frame(view, size)`
+    draws one in any render mode.
 
     Model error (docs/model.md §3; the defaults leave the env as it was, bit for bit;
     `snake_avoid.MODEL_ERROR` is issue 20's condition: 2, 0.5, 0.05, 5):
