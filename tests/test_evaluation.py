@@ -189,3 +189,30 @@ def test_the_shipped_v1_policy_acts_in_v1() -> None:
     report = evaluate(["ppo_v1"], draw_set("dense", 2, 8), None, verbose=False)
     assert report["policies"]["ppo_v1"]["env_id"] == "SnakeAvoid-v1"
     assert all(e["steps"] > 5 for e in report["episodes"]["ppo_v1"])
+
+
+def test_noisy_episodes_depend_on_their_index_alone_and_saturation_is_reported() -> None:
+    from snake_avoid import MODEL_ERROR
+
+    scenarios = build("dense_val")[:3]
+    env = gym.make("SnakeAvoid-v1", **{**MODEL_ERROR, "torque_limit": 2.0})
+    policy = make_policy("handtuned")
+    alone = run_episode(env, policy, scenarios[2], index=2).record()
+    after_others = [run_episode(env, policy, s, index=i).record() for i, s in enumerate(scenarios)][2]
+    assert after_others == alone
+    moved = run_episode(env, policy, scenarios[2], index=7).record()
+    assert moved != alone  # another index, other noise
+    assert 0 < alone["torque_saturation"] <= 1  # 2 N m is below what the gait needs
+    exact = run_episode(gym.make("SnakeAvoid-v1"), policy, scenarios[2], index=2).record()
+    assert exact["torque_saturation"] < alone["torque_saturation"]
+
+
+def test_summaries_carry_the_mean_torque_saturation_unless_some_episode_lacks_it() -> None:
+    from snake_avoid.evaluation import summarise
+
+    env = gym.make("SnakeAvoid-v1", torque_limit=2.0)
+    episodes = [run_episode(env, make_policy("handtuned"), s, index=i) for i, s in enumerate(build("dense_val")[:3])]
+    mean = summarise(episodes)["mean_torque_saturation"]
+    assert mean == pytest.approx(np.mean([e.torque_saturation for e in episodes])) and mean > 0
+    episodes[0].torque_saturation = None  # as in a planner cache written before it was recorded
+    assert summarise(episodes)["mean_torque_saturation"] is None

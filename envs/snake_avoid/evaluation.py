@@ -156,6 +156,9 @@ class Episode:
     time_to_pass: float | None
     steps: int
     switches: int
+    #: Share of the episode's integration steps in which some joint torque was at the limit
+    #: (None in planner episodes cached before it was recorded: `--no-cache` runs them again).
+    torque_saturation: float | None = None
     head_path: list[list[float]] = field(repr=False, default_factory=list)
 
     def record(self) -> dict[str, Any]:
@@ -174,8 +177,10 @@ def run_episode(
     frame_size: tuple[int, int] | None = None,
 ) -> Episode:
     """`policy` on `scenario` in `env`; the frame after every step appended to `frames` if given
-    (at `frame_size`, default the env's `render_size`)."""
-    obs, _ = env.reset(options={"scenario": scenario.to_dict()})
+    (at `frame_size`, default the env's `render_size`). The reset's seed is `index`, so that an
+    env's random draws (its observation noise) depend on the scenario's place in the set alone,
+    not on what ran before it (a sharded run draws what a local one does)."""
+    obs, _ = env.reset(seed=index, options={"scenario": scenario.to_dict()})
     core_env: SnakeAvoidEnv = env.unwrapped  # type: ignore[assignment]
     policy.reset(core_env)
     head = [list(core_env.core.head)]
@@ -214,6 +219,7 @@ def run_episode(
         time_to_pass=float(s["time"]) if success else None,
         steps=int(s["steps"]),
         switches=int(s["switches"]),
+        torque_saturation=float(s["torque_saturation"]),
         head_path=head,
     )
 
@@ -241,7 +247,14 @@ def summarise(episodes: Sequence[Episode]) -> dict[str, Any]:
         "energy_per_metre": mean("energy_per_metre"),
         "mean_time_to_pass": float(np.mean(times)) if times else None,
         "mean_switches": mean("switches"),
+        "mean_torque_saturation": known_mean([e.torque_saturation for e in episodes]),
     }
+
+
+def known_mean(values: Sequence[float | None]) -> float | None:
+    """The mean of `values`, or None if any is unknown."""
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if len(known) == len(values) else None
 
 
 def by_family(episodes: Sequence[Episode]) -> dict[str, dict[str, Any]]:

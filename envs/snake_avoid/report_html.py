@@ -93,6 +93,7 @@ SUMMARY_COLUMNS: list[tuple[str, str, str]] = [
     ("J/m", "energy_per_metre", "joint work per metre of progress"),
     ("t_pass [s]", "mean_time_to_pass", "mean time until the whole body has passed (successes)"),
     ("switches", "mean_switches", "mean number of trace switches per episode"),
+    ("saturated", "mean_torque_saturation", "mean share of integration steps with a joint torque at its limit"),
 ]
 
 
@@ -202,6 +203,8 @@ def summary_table(policies: dict[str, Any]) -> str:
             elif key == "success_rate":
                 lo, hi = s["success_ci95"]
                 text = f'{percent(value)}<br><span class="ci">[{lo:.2f}, {hi:.2f}]</span>'
+            elif key == "mean_torque_saturation":
+                text = "-" if value is None else percent(value)
             elif key.endswith("_rate"):
                 text = percent(value)
             else:
