@@ -8,7 +8,7 @@ designers (the exact McNemar test); which obstacle and which link each failure h
     python -m snake_avoid.evaluation --scenarios set.json --policies ppo:runs/<run>/policy
     python -m snake_avoid.evaluation --set dense --ray [ADDRESS]    # sharded on Ray, the same report.json
 
-Policies: `no_switch`, `handtuned`, `planner` (snake_avoid.baselines), `ppo` (the shipped
+Policies: `no_switch`, `handtuned`, `planner`, `beam` (snake_avoid.baselines), `ppo` (the shipped
 policy) or `ppo:FOLDER` (a policy folder, see snake_avoid.policy). A learned policy acts in the
 env its folder names (env id and kwargs, then `--env` on top), and is refused if its
 observation layout differs from that env's; the rule baselines act in `--env-id`. All see the
