@@ -165,7 +165,13 @@ def test_training_flags_parse_as_before() -> None:
     flags = ["--total-timesteps", "256", "--demo-episodes", "2", "--runs-dir", "rr"]
     assert main.ppo_args(main.parse_args(flags)) == ppo.parse_args(
         ["--total-timesteps", "256", "--exp-name", "main", "--eval-freq", "64", "--eval-episodes", "32"]
-        + ["--runs-dir", "rr", "--overrides", "pretrain.episodes=2"]
+        + ["--runs-dir", "rr", "--overrides", "pretrain.episodes=2", "pretrain.planner={random: 32, refine: 16}"]
+        + ["learning_rate=lin_3.0e-4"]
+    )
+    assert main.ppo_args(main.parse_args(["--seed", "3", "--demo-budget", "8", "4"])) == ppo.parse_args(
+        ["--total-timesteps", "600000", "--exp-name", "main", "--eval-freq", "150000", "--eval-episodes", "32"]
+        + ["--seed", "3", "--overrides", "pretrain.episodes=1000", "pretrain.planner={random: 8, refine: 4}"]
+        + ["learning_rate=lin_3.0e-4"]
     )
 
 

@@ -2,7 +2,7 @@
 PPO), then the evaluation of the new policy, the shipped one and the baselines on the main job's
 frozen set (200 held-out scenarios of the `mixed` family, `snake_avoid.sets.MAIN`).
 
-    python -m train.main                       # quick default (a minute or two)
+    python -m train.main                       # quick default (about 3 minutes)
     python -m train.main --episodes 40         # the first 40 scenarios of the set only
 """
 
@@ -20,10 +20,19 @@ from train import ppo
 
 @dataclass
 class Args:
-    total_timesteps: int = 100_000
+    total_timesteps: int = 600_000
     """PPO steps of the quick training."""
-    demo_episodes: int = 200
+    learning_rate: str = "lin_3.0e-4"
+    """PPO's learning rate, falling linearly to 0 (3x the long training's: over 600k steps from
+    1000 demonstrations, 75.0% and 74.3% on mixed_val for seeds 1 and 2, against 73.0% and 72.0%
+    at lin_1.0e-4; docs/experiments.md)."""
+    demo_episodes: int = 1000
     """Planner demonstrations cloned before PPO."""
+    demo_budget: tuple[int, int] = (32, 16)
+    """The planner's random and refined candidates per obstacle for the demonstrations (its
+    default is 128 and 64: a quarter of its search, about a sixth of its time)."""
+    seed: int = 1
+    """Seed of the training (PPO, its envs and the demonstrations' scenario draw stay fixed)."""
     episodes: int = MAIN.count
     """Evaluation scenarios: the first this many of the main job's frozen set."""
     out: Path = Path("main_out")
@@ -44,10 +53,15 @@ def ppo_args(args: Args) -> ppo.Args:
     return ppo.Args(
         total_timesteps=args.total_timesteps,
         exp_name="main",
+        seed=args.seed,
         eval_freq=max(args.total_timesteps // 4, 1),
         eval_episodes=32,
         runs_dir=args.runs_dir,
-        overrides=[f"pretrain.episodes={args.demo_episodes}"],
+        overrides=[
+            f"pretrain.episodes={args.demo_episodes}",
+            f"pretrain.planner={{random: {args.demo_budget[0]}, refine: {args.demo_budget[1]}}}",
+            f"learning_rate={args.learning_rate}",
+        ],
     )
 
 
