@@ -172,6 +172,14 @@ def test_the_planner_cache_returns_the_planners_episodes(tmp_path: Path, monkeyp
     (cached,) = (tmp_path / "cache" / "planner").iterdir()
     again = evaluate(["planner"], scenarios, None, verbose=False)
     assert again == first
+    # The head paths are cached too (the trajectory figure draws them), to 0.1 mm.
+    from snake_avoid.evaluation import run_policy
+
+    _, fresh = run_policy("planner", scenarios, "SnakeAvoid-v0", {}, None, use_cache=False)
+    _, cached_episodes = run_policy("planner", scenarios, "SnakeAvoid-v0", {}, digest(scenarios))
+    for a, b in zip(fresh, cached_episodes, strict=True):
+        assert len(b.head_path) == len(a.head_path) > 1
+        assert np.allclose(a.head_path, b.head_path, atol=1e-4)
     # The key follows the set: another set is planned afresh.
     evaluate(["planner"], draw_set("open", 2, 6), None, verbose=False)
     assert len(list((tmp_path / "cache" / "planner").iterdir())) == 2

@@ -387,7 +387,9 @@ def run_policy(
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         tmp = cache.with_suffix(".tmp")
-        tmp.write_text(json.dumps([{**e.record(), "head_path": []} for e in episodes]))
+        # The head paths to 0.1 mm, so that a cached run's trajectory figure shows the planner too.
+        paths = [[[round(x, 4), round(y, 4)] for x, y in e.head_path] for e in episodes]
+        tmp.write_text(json.dumps([{**e.record(), "head_path": p} for e, p in zip(episodes, paths, strict=True)]))
         tmp.replace(cache)
     return entry, episodes
 
