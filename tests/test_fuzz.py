@@ -272,7 +272,7 @@ CALL = st.one_of(
         st.one_of(st.floats(0.01, 1.6), JUNK),
         st.one_of(st.floats(0.05, 6), JUNK),
         st.one_of(st.none(), st.floats(-1, 10), JUNK),
-        st.sampled_from(["continuous", "naive", "other", 3]),
+        st.sampled_from(["continuous", "slope_reversed", "naive", "other", 3]),
         st.sampled_from(["defer", "raise", "other", None]),
     ),
     st.tuples(st.just("step"), st.one_of(st.integers(-2, 60), JUNK)),
