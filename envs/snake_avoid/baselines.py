@@ -136,16 +136,7 @@ class Planner:
     def plan(self, env: SnakeAvoidEnv) -> np.ndarray:
         """The action sequence chosen from env's current state (the episode start after a reset,
         any state of an episode for relabelling), for the obstacles its tail has not passed."""
-        cfg = env._config
-        rng = np.random.default_rng(self.budget.seed)
-        r = cfg["half_width"]
-        nominal = env.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)
-        # A private copy of the episode, advanced along the chosen plan; candidates branch off it.
-        here = env.core.copy()
-        # Mid-episode, the gait may not be the nominal one: "return to it now" is a candidate too.
-        off_nominal = not np.allclose(here.gait[:2], (cfg["nominal_w"], cfg["nominal_L"]))
-        tail_y = here.tail_y
-        ahead = sorted((o for o in env.scenario.obstacles if o.y + o.half_extents()[1] + r > tail_y), key=lambda o: o.y)
+        rng, r, nominal, here, off_nominal, ahead = self._start(env)
         if off_nominal and not ahead:
             return nominal[None].copy()
         plan: list[np.ndarray] = []
@@ -156,6 +147,20 @@ class Planner:
                 here.step(tuple(float(x) for x in a))
             plan.extend(chosen)
         return np.array(plan, dtype=np.float32).reshape(-1, 3)
+
+    def _start(self, env: SnakeAvoidEnv) -> tuple[np.random.Generator, float, np.ndarray, Any, bool, list[Any]]:
+        """(the search's generator, the body's half width, the nominal gait's action, a private
+        copy of the episode to advance along the chosen plan (candidates branch off it), whether
+        the gait is off the nominal one (mid-episode: "return to it now" is then a candidate),
+        the obstacles the tail has not passed, by y)."""
+        cfg = env._config
+        r = cfg["half_width"]
+        nominal = env.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)
+        here = env.core.copy()
+        off_nominal = not np.allclose(here.gait[:2], (cfg["nominal_w"], cfg["nominal_L"]))
+        tail_y = here.tail_y
+        ahead = sorted((o for o in env.scenario.obstacles if o.y + o.half_extents()[1] + r > tail_y), key=lambda o: o.y)
+        return np.random.default_rng(self.budget.seed), r, nominal, here, off_nominal, ahead
 
     def _search(
         self, rng: np.random.Generator, here: Any, o: Any, nominal: np.ndarray, r: float, first: bool
@@ -273,14 +278,7 @@ class BeamPlanner(Planner):
         super().__init__(budget or BeamBudget(), num_threads)
 
     def plan(self, env: SnakeAvoidEnv) -> np.ndarray:
-        cfg = env._config
-        rng = np.random.default_rng(self.budget.seed)
-        r = cfg["half_width"]
-        nominal = env.encode_action(cfg["nominal_w"], cfg["nominal_L"], 1e-6)
-        start = env.core.copy()
-        off_nominal = not np.allclose(start.gait[:2], (cfg["nominal_w"], cfg["nominal_L"]))
-        tail_y = start.tail_y
-        ahead = sorted((o for o in env.scenario.obstacles if o.y + o.half_extents()[1] + r > tail_y), key=lambda o: o.y)
+        rng, r, nominal, start, off_nominal, ahead = self._start(env)
         if off_nominal and not ahead:
             return nominal[None].copy()
         beams: list[tuple[float, Any, list[np.ndarray]]] = [(0.0, start, [])]
