@@ -91,6 +91,7 @@ assert "site-packages" in snake_avoid.__file__, snake_avoid.__file__
 assert snake_avoid.__version__ == importlib.metadata.version("snake_avoid")
 shipped = importlib.resources.files("snake_avoid") / "shipped"
 assert json.loads((shipped / "handtuned.json").read_text()) and (shipped / "ppo_v0" / "policy.json").is_file()
+assert (shipped / "ppo_v1" / "MODEL_CARD.md").is_file() and (shipped / "ppo_v1" / "failure_wall.png").is_file()
 assert (importlib.resources.files("snake_avoid") / "py.typed").is_file()
 for env_id in ("SnakeAvoid-v0", "SnakeAvoid-v1"):
     env = gym.make(env_id, render_mode="rgb_array")
