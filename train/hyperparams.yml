@@ -112,6 +112,10 @@ SnakeAvoid-v0: &v0
 # SnakeAvoid-v1 (dense scenes, six obstacle slots): the v0 block, trained on the dense family
 # (pass --scenario-family dense for the periodic evaluation). Source: v0's block (above), not
 # tuned for v1 yet.
+# Runs (dense_val, 300; planner 76.0%): 6M steps, seed 1 (shipped as ppo_v1): 61.7%. With
+# pretrain.planner={random: 32, refine: 16} and 3.5M steps, seeds 1-5 (2026-12-22): 48.7%, 48.0%,
+# 51.3%, 49.7%, 39.7%, 10.4-13.6 min each (docs/results.md). pretrain.teacher=beam made the clone
+# worse (21.3% against 28.3% from 600 demonstrations; docs/experiments.md).
 SnakeAvoid-v1:
   <<: *v0
   training_families: {dense: 1}
