@@ -224,3 +224,15 @@ def test_summaries_carry_the_mean_torque_saturation_unless_some_episode_lacks_it
     assert mean == pytest.approx(np.mean([e.torque_saturation for e in episodes])) and mean > 0
     episodes[0].torque_saturation = None  # as in a planner cache written before it was recorded
     assert summarise(episodes)["mean_torque_saturation"] is None
+
+
+def test_first_takes_the_head_of_a_frozen_set_and_records_it(tmp_path: Path) -> None:
+    from snake_avoid.evaluation import main
+
+    main(["--set", "dense_val", "--first", "3", "--policies", "no_switch", "--animations", "0", "--out", str(tmp_path)])
+    report = json.loads((tmp_path / "report.json").read_text())
+    assert report["set"]["name"] == "dense_val" and report["set"]["count"] == 3
+    assert report["set"]["sha256"] == digest(build("dense_val")[:3]) != SETS["dense_val"].sha256
+    assert len(report["episodes"]["no_switch"]) == 3
+    with pytest.raises(SystemExit):
+        main(["--family", "open", "--first", "3", "--out", str(tmp_path / "other")])

@@ -5,6 +5,7 @@ designers (the exact McNemar test); which obstacle and which link each failure h
     python -m snake_avoid.evaluation --set dense --policies ppo handtuned planner no_switch
     python -m snake_avoid.evaluation --family mixed --episodes 100 --seed 20261213 --out eval_out
     python -m snake_avoid.evaluation --set narrow --env n=12 l=0.4 speed=1.3 --policies planner
+    python -m snake_avoid.evaluation --set dense_val --first 100 --env controller_mass_scale=2
     python -m snake_avoid.evaluation --scenarios set.json --policies ppo:runs/<run>/policy
     python -m snake_avoid.evaluation --set dense --ray [ADDRESS]    # sharded on Ray, the same report.json
 
@@ -622,6 +623,7 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--family", default="mixed", choices=FAMILIES, help="family of an ad hoc seeded draw")
     p.add_argument("--family-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="the dense family's parameters")
     p.add_argument("--episodes", type=int, default=100, help="scenarios of an ad hoc draw")
+    p.add_argument("--first", type=int, default=None, metavar="N", help="only the first N of --set or --scenarios")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="seed of an ad hoc draw")
     p.add_argument("--env-id", default=DEFAULT_ENV_ID, help="the env of the rule baselines")
     p.add_argument("--env", nargs="*", default=[], metavar="KEY=VALUE", help="env arguments for every designer")
@@ -653,11 +655,19 @@ def main(argv: list[str] | None = None) -> None:
         p.error(f"--episodes {args.episodes}: allowed >= 1")
     if args.animations < 0 or args.videos < 0:
         p.error("--animations and --videos: allowed >= 0")
-    if args.set is not None:
-        scenarios, set_spec = build(args.set), SETS[args.set].spec()
-    elif args.scenarios is not None:
-        scenarios = load(args.scenarios)
-        set_spec = {"file": str(args.scenarios), "count": len(scenarios), "sha256": digest(scenarios)}
+    if args.first is not None and args.set is None and args.scenarios is None:
+        p.error("--first takes the first scenarios of --set or --scenarios (an ad hoc draw has --episodes)")
+    if args.first is not None and args.first < 1:
+        p.error(f"--first {args.first}: allowed >= 1")
+    if args.set is not None or args.scenarios is not None:
+        if args.set is not None:
+            scenarios, set_spec = build(args.set), SETS[args.set].spec()
+        else:
+            scenarios = load(args.scenarios)
+            set_spec = {"file": str(args.scenarios), "count": len(scenarios), "sha256": digest(scenarios)}
+        if args.first is not None and args.first < len(scenarios):
+            scenarios = scenarios[: args.first]
+            set_spec = {**set_spec, "count": len(scenarios), "sha256": digest(scenarios)}
     else:
         family_kwargs = parse_env_kwargs(args.family_kwargs)
         scenarios = draw_set(args.family, args.episodes, args.seed, family_kwargs)
