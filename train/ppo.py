@@ -23,8 +23,6 @@ import tyro
 import yaml
 
 HYPERPARAMS = Path(__file__).with_name("hyperparams.yml")
-#: Teachers of the demonstrations (`pretrain.teacher`): snake_avoid.baselines' Planner, BeamPlanner.
-TEACHERS = ("planner", "beam")
 
 
 @dataclass
@@ -93,9 +91,11 @@ def load_hyperparams(args: Args) -> dict[str, Any]:
     if registered:
         params["env_kwargs"] = {**registered, **(params.get("env_kwargs") or {})}
     training_families(params.get("training_families"), int(params["n_envs"]))  # fail before any work
+    from snake_avoid.baselines import SEARCH_PLANNERS
+
     teacher = (params.get("pretrain") or {}).get("teacher", "planner")
-    if teacher not in TEACHERS:
-        raise SystemExit(f"invalid pretrain.teacher {teacher!r}: allowed {', '.join(TEACHERS)}")
+    if teacher not in SEARCH_PLANNERS:
+        raise SystemExit(f"invalid pretrain.teacher {teacher!r}: allowed {', '.join(SEARCH_PLANNERS)}")
     return params
 
 
@@ -277,7 +277,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     Then the block's `dagger` rounds, if any: the clone drives `episodes` fresh training scenarios
     per round, the planner relabels every `every`-th state, and the clone is fit again (the
     relabelled states saved as run_dir/relabelled.npz). The fits go to run_dir/pretrain.yml."""
-    from snake_avoid.baselines import BeamBudget, BeamPlanner, Planner, PlannerBudget
+    from snake_avoid.baselines import search_planner
     from snake_avoid.demonstrations import Demonstrations, collect
     from train import bc
 
@@ -285,8 +285,7 @@ def pretrain(model: Any, args: Args, params: dict[str, Any], run_dir: Path) -> N
     episodes, seed = int(block.pop("episodes")), int(block.pop("seed"))
     perturb = float(block.pop("perturb", 0.0) or 0.0)
     dagger = dict(block.pop("dagger", None) or {})
-    teacher, budget = str(block.pop("teacher", "planner")), dict(block.pop("planner", None) or {})
-    planner = BeamPlanner(BeamBudget(**budget)) if teacher == "beam" else Planner(PlannerBudget(**budget))
+    planner = search_planner(str(block.pop("teacher", "planner")), **dict(block.pop("planner", None) or {}))
     config = bc.CloneConfig(**block)
     if args.demos is not None:
         demos = Demonstrations.load(args.demos)

@@ -297,17 +297,39 @@ class BeamPlanner(Planner):
         return np.array(beams[0][2], dtype=np.float32).reshape(-1, 3)
 
 
+#: The search planners by name, with their budget types.
+SEARCH_PLANNERS: dict[str, tuple[type[Planner], type[PlannerBudget]]] = {
+    "planner": (Planner, PlannerBudget),
+    "beam": (BeamPlanner, BeamBudget),
+}
+
+
+def search_planner(name: str, **budget: Any) -> Planner:
+    """A search planner by name (planner, beam) with its budget's fields as keywords."""
+    planner, budget_type = SEARCH_PLANNERS[name]
+    return planner(budget_type(**budget))
+
+
 def make(name: str) -> Policy:
     """A baseline by name: no_switch, handtuned, planner, beam."""
     if name == "no_switch":
         return NoSwitch()
     if name == "handtuned":
         return HandTuned.tuned()
-    if name == "planner":
-        return Planner()
-    if name == "beam":
-        return BeamPlanner()
+    if name in SEARCH_PLANNERS:
+        return search_planner(name)
     raise _core.InvalidParameterError(f"invalid baseline = {name!r}: allowed no_switch, handtuned, planner, beam")
 
 
-__all__ = ["BeamBudget", "BeamPlanner", "HandTuned", "NoSwitch", "Planner", "PlannerBudget", "Policy", "make"]
+__all__ = [
+    "SEARCH_PLANNERS",
+    "BeamBudget",
+    "BeamPlanner",
+    "HandTuned",
+    "NoSwitch",
+    "Planner",
+    "PlannerBudget",
+    "Policy",
+    "make",
+    "search_planner",
+]
